@@ -1,0 +1,43 @@
+# Two commands matter: `make demo` (set up and run the platform on its embedded default) and
+# `make test` (set up and run the whole suite). Both create .venv and node_modules when needed.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+PY     := $(VENV)/bin/python
+HOST   ?= 127.0.0.1
+PORT   ?= 8000
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test check bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+node_modules/.installed: package.json package-lock.json
+	npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+setup: $(VENV)/.installed node_modules/.installed
+
+demo: setup
+	$(PY) manage.py migrate --noinput
+	$(PY) manage.py bootstrap_admin
+	@echo ""
+	@echo "SAnE is starting on http://$(HOST):$(PORT)/"
+	@echo "  admin (project managers): http://$(HOST):$(PORT)/admin/"
+	@echo "  API documentation:        http://$(HOST):$(PORT)/api/docs/"
+	@echo ""
+	$(PY) manage.py runserver $(HOST):$(PORT)
+
+test: setup
+	$(PY) manage.py check
+	$(PY) -m pytest $(PYTEST_ARGS); rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing" >&2; exit 1; fi; exit $$rc
+
+bench: setup
+	$(PY) -m sane.bench iou
+
+clean:
+	rm -rf $(VENV) node_modules var staticfiles .pytest_cache

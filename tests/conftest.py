@@ -1,0 +1,43 @@
+"""Shared fixtures: where the real data lives, and the CI rule that missing data fails the run."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def shared_data_dir() -> Path:
+    """``SANE_DATA_DIR`` if set, else ``../shared/data`` beside the checkout."""
+    env = os.environ.get("SANE_DATA_DIR")
+    return Path(env) if env else ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    path = shared_data_dir()
+    if not (path / "kitti").is_dir():
+        msg = f"real data folder not found at {path} (set SANE_DATA_DIR)"
+        if IN_CI:
+            pytest.fail(msg + " -- required under CI=true")
+        pytest.skip(msg)
+    return path
+
+
+@pytest.fixture(scope="session")
+def kitti_object_dir(data_dir) -> Path:
+    return data_dir / "kitti" / "object"
+
+
+@pytest.fixture(scope="session")
+def kitti_tracking_dir(data_dir) -> Path:
+    return data_dir / "kitti" / "tracking"
+
+
+@pytest.fixture(scope="session")
+def nuscenes_dir(data_dir) -> Path:
+    return data_dir / "nuscenes"

@@ -1,0 +1,111 @@
+"""Real services for platform tests: Redis and a real Celery worker process.
+
+Outside CI a missing service skips its tests; under CI=true it fails them.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+from tests.conftest import IN_CI, ROOT
+
+LOCAL_TEST_BROKER = "redis://127.0.0.1:6379/15"
+
+
+def _missing(msg: str):
+    if IN_CI:
+        pytest.fail(msg + " -- required under CI=true")
+    pytest.skip(msg)
+
+
+@pytest.fixture(scope="session")
+def broker_url() -> str:
+    """The configured Redis broker, or a local test database on Redis when none is configured."""
+    url = os.environ.get("CELERY_BROKER_URL") or LOCAL_TEST_BROKER
+    try:
+        import redis
+
+        redis.Redis.from_url(url, socket_connect_timeout=2).ping()
+    except Exception as exc:  # any connection failure means the service is absent
+        _missing(f"Redis broker {url} not reachable ({exc.__class__.__name__})")
+    return url
+
+
+class WorkerProcess:
+    """A `celery -A sane_platform worker` subprocess with its own name and log file."""
+
+    def __init__(self, broker: str, env: dict | None = None, concurrency: int = 1, log_dir=None):
+        self.name = f"test-{uuid.uuid4().hex[:8]}"
+        self.broker = broker
+        self.env = {**os.environ, "CELERY_BROKER_URL": broker, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.env.setdefault("REDIS_URL", broker)
+        self.concurrency = concurrency
+        self.log_path = (log_dir or ROOT / "var") / f"{self.name}.log"
+        self.proc: subprocess.Popen | None = None
+
+    def start(self, timeout: float = 60.0) -> "WorkerProcess":
+        self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._log = open(self.log_path, "w")
+        pool = ["--pool=solo"] if self.concurrency == 1 else ["--pool=prefork", f"--concurrency={self.concurrency}"]
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "celery", "-A", "sane_platform", "worker", "-n", f"{self.name}@%h",
+             "--without-gossip", "--without-mingle", "--loglevel=INFO", *pool],
+            cwd=ROOT, env=self.env, stdout=self._log, stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"worker exited early:\n{self.log_path.read_text()}")
+            if "ready." in self.log_path.read_text():
+                return self
+            time.sleep(0.3)
+        raise RuntimeError(f"worker did not become ready:\n{self.log_path.read_text()}")
+
+    def kill(self, sig=9) -> None:
+        if self.proc and self.proc.poll() is None:
+            os.killpg(self.proc.pid, sig)
+            self.proc.wait(timeout=30)
+
+    def stop(self) -> None:
+        if self.proc and self.proc.poll() is None:
+            os.killpg(self.proc.pid, 15)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        if getattr(self, "_log", None):
+            self._log.close()
+
+
+@pytest.fixture
+def celery_worker_factory(broker_url):
+    """Start real worker processes; all are stopped at the end of the test."""
+    started: list[WorkerProcess] = []
+
+    def start(**kwargs) -> WorkerProcess:
+        worker = WorkerProcess(broker_url, **kwargs).start()
+        started.append(worker)
+        return worker
+
+    yield start
+    for worker in started:
+        worker.stop()
+
+
+@pytest.fixture
+def client_app(broker_url):
+    """A Celery client bound to the real broker and result backend (the test process may be eager)."""
+    from celery import Celery
+
+    app = Celery("sane-test-client", broker=broker_url, backend=os.environ.get("REDIS_URL") or broker_url,
+                 set_as_current=False)
+    app.conf.update(task_serializer="json", result_serializer="json", accept_content=["json"])
+    yield app
+    app.close()
