@@ -36,7 +36,7 @@ def as_boxes(boxes, *, name: str = "boxes") -> np.ndarray:
 
 
 def bev_corners(boxes: np.ndarray) -> np.ndarray:
-    """(M, 4, 2) bird's-eye-view corners, counter-clockwise, starting front-left."""
+    """(M, 4, 2) bird's-eye-view corners, counter-clockwise, starting front-right."""
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
     c, s = np.cos(b[:, 6]), np.sin(b[:, 6])
     hl, hw = b[:, 3] / 2.0, b[:, 4] / 2.0
