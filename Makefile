@@ -23,6 +23,7 @@ setup: $(VENV)/.installed node_modules/.installed
 
 demo: setup
 	$(PY) manage.py migrate --noinput
+	$(PY) manage.py demo_setup
 	$(PY) manage.py bootstrap_admin
 	@echo ""
 	@echo "SAnE is starting on http://$(HOST):$(PORT)/"

@@ -11,6 +11,7 @@ from sane.segmentation.base import (  # noqa: F401
     SegmentationResult,
     Segmenter,
     class_id_for,
+    default_segmenter_name,
     get_segmenter,
     register_segmenter,
 )

@@ -72,3 +72,12 @@ def get_segmenter(name: str, **kwargs) -> Segmenter:
 
         raise InputError(f"unknown segmenter {name!r}; known: {sorted(_REGISTRY) or ['geometric', 'ce', 'denoise']}")
     return _REGISTRY[name](**kwargs)
+
+
+# The segmenter the platform uses by default: whichever measures best for one-click on the real
+# KITTI samples (``python -m sane.bench segmentation``; figures in the README).
+DEFAULT_SEGMENTER = "geometric"
+
+
+def default_segmenter_name() -> str:
+    return DEFAULT_SEGMENTER

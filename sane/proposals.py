@@ -1,0 +1,157 @@
+"""Automatic proposals: boxes for every object of a frame, and their linking into tracks.
+
+``propose_frame`` is what the precompute job runs per frame: segment, cut the foreground into
+connected clusters, and run the one-click fit on each cluster as if the annotator had clicked it,
+so proposals and one-click boxes are the same boxes. ``link_tracks`` associates the proposals of
+consecutive frames (Hungarian assignment on predicted centre distance, in the world frame when
+poses exist) and fills short gaps by interpolation, so workers start from tracks, not frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from sane.boxes import transform_boxes, wrap_yaw
+
+PROPOSER_VERSION = "1"
+CLUSTER_RADIUS = 0.5  # metres: foreground points closer than this belong to one cluster
+MIN_CLUSTER_POINTS = 15
+MAX_PROPOSALS = 200
+
+
+@dataclass
+class FrameProposals:
+    boxes: np.ndarray  # (K, 7)
+    classes: list[str]
+    scores: np.ndarray  # (K,)
+    point_counts: np.ndarray  # (K,)
+    class_ids: np.ndarray  # (N,) int8 per-point segmentation of the frame
+    model_name: str = ""
+
+
+def default_segmenter_name() -> str:
+    """The segmenter that measured best for one-click (see README, segmentation benchmark)."""
+    from sane.segmentation import default_segmenter_name as best
+
+    return best()
+
+
+def proposer_version() -> str:
+    from sane.segmentation import get_segmenter
+
+    seg = get_segmenter(default_segmenter_name())
+    return f"{seg.name}-{seg.version}+proposals-{PROPOSER_VERSION}"
+
+
+def foreground_clusters(xyz: np.ndarray, radius: float = CLUSTER_RADIUS, min_points: int = MIN_CLUSTER_POINTS):
+    """Connected components of a radius graph over the points; lists of indices, largest first."""
+    n = xyz.shape[0]
+    if n == 0:
+        return []
+    pairs = cKDTree(xyz[:, :2]).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    count, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels, minlength=count)
+    order = np.argsort(labels, kind="stable")
+    splits = np.split(order, np.cumsum(sizes)[:-1])
+    keep = [s for s in splits if s.size >= min_points]
+    keep.sort(key=len, reverse=True)
+    return keep
+
+
+def propose_frame(points: np.ndarray, segmenter=None, params=None) -> FrameProposals:
+    """Boxes for every foreground cluster of a frame (the one-click fit at each cluster's centre)."""
+    from sane.oneclick import build_context, one_click
+    from sane.segmentation import get_segmenter
+
+    seg = segmenter or get_segmenter(default_segmenter_name())
+    ctx = build_context(points, seg, params)
+    fg = np.flatnonzero(ctx.segmentation.foreground)
+    claimed = np.zeros(points.shape[0], dtype=bool)
+    boxes, classes, scores, counts = [], [], [], []
+    for cluster in foreground_clusters(points[fg, :3]):
+        idx = fg[cluster]
+        idx = idx[~claimed[idx]]
+        if idx.size < MIN_CLUSTER_POINTS:
+            continue
+        xy = points[idx, :2]
+        click = points[idx[np.argmin(((xy - xy.mean(axis=0)) ** 2).sum(axis=1))], :3]
+        result = one_click(ctx, click, params)
+        if not result.ok:
+            continue
+        claimed[result.indices] = True
+        claimed[idx] = True
+        boxes.append(result.box)
+        classes.append(result.class_name or "Car")
+        counts.append(len(result.indices))
+        conf = ctx.segmentation.confidence[result.indices]
+        scores.append(float(np.clip(conf.mean() if conf.size else 0.5, 0, 1)))
+        if len(boxes) >= MAX_PROPOSALS:
+            break
+    return FrameProposals(
+        np.array(boxes, dtype=np.float64).reshape(-1, 7), classes, np.array(scores), np.array(counts, dtype=np.int64),
+        ctx.segmentation.class_ids.astype(np.int8), model_name=f"{seg.name}-{seg.version}",
+    )
+
+
+@dataclass
+class LinkedTracks:
+    track_ids: list[np.ndarray]  # per frame, the track of each input box
+    filled: list[list[tuple]] = field(default_factory=list)  # per frame: (track, box, class, score) added
+    n_tracks: int = 0
+
+
+def link_tracks(boxes_per_frame, classes_per_frame, poses=None, timestamps=None, gate: float = 2.5,
+                max_gap: int = 2) -> LinkedTracks:
+    """Associate boxes of consecutive frames into tracks; interpolate gaps of up to ``max_gap`` frames."""
+    n_frames = len(boxes_per_frame)
+    times = np.asarray(timestamps if timestamps is not None else np.arange(n_frames) * 0.1, dtype=np.float64)
+    world = [transform_boxes(b, poses[i]) if poses is not None else np.asarray(b, dtype=np.float64).reshape(-1, 7)
+             for i, b in enumerate(boxes_per_frame)]
+    track_ids = [np.full(len(b), -1, dtype=np.int64) for b in world]
+    # live tracks: id -> (last frame, last world box, velocity xy, class)
+    live: dict[int, tuple[int, np.ndarray, np.ndarray, str]] = {}
+    history: dict[int, list[tuple[int, np.ndarray, str]]] = {}
+    next_id = 0
+    for t in range(n_frames):
+        cur = world[t]
+        ids = [k for k, v in live.items() if t - v[0] <= max_gap + 1]
+        if ids and len(cur):
+            pred = np.array([live[k][1][:2] + live[k][2] * (times[t] - times[live[k][0]]) for k in ids])
+            cost = np.linalg.norm(pred[:, None, :] - cur[None, :, :2], axis=2)
+            same_class = np.array([[live[k][3] == c for c in classes_per_frame[t]] for k in ids])
+            cost = cost + np.where(same_class, 0.0, 1.0)
+            rows, cols = linear_sum_assignment(cost)
+            for r, c in zip(rows, cols):
+                if cost[r, c] <= gate:
+                    track_ids[t][c] = ids[r]
+        for c in range(len(cur)):
+            key = int(track_ids[t][c])
+            if key < 0:
+                key = next_id
+                next_id += 1
+                track_ids[t][c] = key
+                velocity = np.zeros(2)
+            else:
+                last_t, last_box, _, _ = live[key]
+                dt = max(times[t] - times[last_t], 1e-3)
+                velocity = (cur[c, :2] - last_box[:2]) / dt
+            live[key] = (t, cur[c].copy(), velocity, classes_per_frame[t][c])
+            history.setdefault(key, []).append((t, cur[c].copy(), classes_per_frame[t][c]))
+    filled: list[list[tuple]] = [[] for _ in range(n_frames)]
+    for key, items in history.items():
+        for (t0, b0, cls), (t1, b1, _) in zip(items, items[1:]):
+            for t in range(t0 + 1, t1):
+                a = (times[t] - times[t0]) / max(times[t1] - times[t0], 1e-9)
+                box = b0 + a * (b1 - b0)
+                box[6] = wrap_yaw(b0[6] + a * wrap_yaw(b1[6] - b0[6]))
+                if poses is not None:
+                    box = transform_boxes(box, np.linalg.inv(poses[t]))[0]
+                filled[t].append((key, box, cls, 0.5))
+    return LinkedTracks(track_ids, filled, next_id)

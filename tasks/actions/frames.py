@@ -1,0 +1,42 @@
+"""Reading and writing a frame's stored files (points, web payload) through Django's storage API."""
+
+from __future__ import annotations
+
+import numpy as np
+from django.core.files.base import ContentFile
+from django.core.files.storage import default_storage
+
+from sane.errors import InputError
+from sane.payload import encode_payload
+
+
+def points_to_bytes(points: np.ndarray) -> bytes:
+    return np.ascontiguousarray(points[:, :4], dtype="<f4").tobytes()
+
+
+def load_frame_points(frame) -> np.ndarray:
+    """The frame's stored cloud as float32 (N, 4)."""
+    with default_storage.open(frame.point_file.name, "rb") as fh:
+        raw = fh.read()
+    if len(raw) % 16:
+        raise InputError("stored point file is corrupt (size not a multiple of 16 bytes)", frame.point_file.name)
+    return np.frombuffer(raw, dtype="<f4").reshape(-1, 4).copy()
+
+
+def save_file(name: str, payload: bytes) -> str:
+    """Save under ``name`` (the storage may pick a free variant); returns the stored name."""
+    return default_storage.save(name, ContentFile(payload))
+
+
+def ensure_payload(frame, points: np.ndarray | None = None) -> str:
+    """The frame's gzip web payload, derived once and cached in storage."""
+    if frame.payload_file and default_storage.exists(frame.payload_file.name):
+        return frame.payload_file.name
+    if points is None:
+        points = load_frame_points(frame)
+    blob, info = encode_payload(points)
+    stem = frame.point_file.name.rsplit("/", 1)[-1].rsplit(".", 1)[0]
+    frame.payload_file.name = save_file(f"payloads/scene-{frame.scene_id}/{stem}.sanepts.gz", blob)
+    frame.payload_bytes = info["bytes"]
+    frame.save(update_fields=["payload_file", "payload_bytes"])
+    return frame.payload_file.name

@@ -1,0 +1,160 @@
+"""Scene import: engine scenes -> Scene, Frame, ReferenceBox rows and stored files, all or nothing.
+
+A scene is identified by a content hash of its frames (point bytes, poses and labels), so importing
+the same data twice is a no-op, and a broken file stops that scene with the file and the reason,
+leaving no rows and no stored files behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+from django.core.files.storage import default_storage
+from django.db import transaction
+
+from sane.errors import InputError
+from sane.payload import encode_payload
+from sane.scene import Scene as EngineScene
+from tasks.actions.frames import points_to_bytes, save_file
+from tasks.models import DontCareRegion, Frame, Project, Proposal, ReferenceBox, Scene
+
+LABEL_MODES = ("reference", "proposals", "ignore")
+
+
+@dataclass
+class ImportResult:
+    scene: Scene | None
+    created: bool
+    name: str
+    error: str = ""
+
+
+def calib_to_json(calib) -> dict | None:
+    if calib is None:
+        return None
+    return {"rect_from_velo": np.asarray(calib.rect_from_velo).reshape(-1).tolist(),
+            "P2": np.asarray(calib.P2).reshape(-1).tolist(), "image_size": list(calib.image_size)}
+
+
+def _frame_digest(frame, points: np.ndarray) -> bytes:
+    h = hashlib.sha256()
+    h.update(frame.frame_id.encode())
+    h.update(points_to_bytes(points))
+    if frame.pose is not None:
+        h.update(np.asarray(frame.pose, dtype="<f8").tobytes())
+    h.update(np.asarray(frame.labels.boxes, dtype="<f8").tobytes())
+    h.update("|".join(frame.labels.classes).encode())
+    return h.digest()
+
+
+def _validate_points(points: np.ndarray, source: str) -> np.ndarray:
+    pts = np.asarray(points)
+    if pts.ndim != 2 or pts.shape[1] < 4 or pts.shape[0] == 0:
+        raise InputError(f"point cloud has shape {pts.shape}, expected (N>0, 4)", source)
+    if not np.all(np.isfinite(pts[:, :4])):
+        raise InputError("point cloud contains NaN or inf", source)
+    return np.ascontiguousarray(pts[:, :4], dtype=np.float32)
+
+
+def import_engine_scene(project: Project, scene: EngineScene, labels: str = "reference",
+                        progress: Callable[[int], None] | None = None) -> ImportResult:
+    """Import one engine scene. Raises InputError (nothing stored) when a frame is broken."""
+    if labels not in LABEL_MODES:
+        raise InputError(f"--labels must be one of {LABEL_MODES}, not {labels!r}")
+    # 1. read and validate everything before writing anything
+    loaded = []
+    digest = hashlib.sha256(f"{scene.layout}|{scene.scene_id}|{labels}".encode())
+    for frame in scene.frames:
+        points = _validate_points(frame.points, frame.source or f"{scene.scene_id}/{frame.frame_id}")
+        digest.update(_frame_digest(frame, points))
+        loaded.append((frame, points))
+        frame.drop_points()
+        if progress:
+            progress(1)
+    if not loaded:
+        raise InputError("scene has no frames with a point cloud", scene.source or scene.scene_id)
+    key = digest.hexdigest()[:40]
+    existing = Scene.objects.filter(project=project, source_key=key).first()
+    if existing:
+        return ImportResult(existing, False, existing.name)
+
+    # 2. write files, then rows in one transaction; remove the files if anything fails
+    written: list[str] = []
+    try:
+        with transaction.atomic():
+            row = Scene.objects.create(
+                project=project, name=_unique_name(project, scene.scene_id), source=scene.source or scene.scene_id,
+                layout=scene.layout, source_key=key, has_poses=scene.has_poses, frame_count=len(loaded),
+            )
+            for position, (frame, points) in enumerate(loaded):
+                written.append(save_file(f"points/scene-{row.pk}/{position:06d}.bin", points_to_bytes(points)))
+                blob, info = encode_payload(points)
+                written.append(save_file(f"payloads/scene-{row.pk}/{position:06d}.sanepts.gz", blob))
+                frame_row = Frame.objects.create(
+                    scene=row, index=position, frame_id=frame.frame_id, timestamp=frame.timestamp,
+                    pose=None if frame.pose is None else np.asarray(frame.pose).tolist(),
+                    calib=calib_to_json(frame.calib), point_file=written[-2], point_count=len(points),
+                    payload_file=written[-1], payload_bytes=info["bytes"],
+                )
+                _store_labels(frame_row, frame.labels, labels)
+    except BaseException:
+        for name in written:
+            default_storage.delete(name)
+        raise
+    return ImportResult(row, True, row.name)
+
+
+def _unique_name(project: Project, base: str) -> str:
+    name, n = base, 2
+    while Scene.objects.filter(project=project, name=name).exists():
+        name, n = f"{base} ({n})", n + 1
+    return name
+
+
+def _store_labels(frame_row: Frame, labels, mode: str) -> None:
+    if mode == "ignore" or labels is None:
+        return
+    if mode == "reference":
+        ReferenceBox.objects.bulk_create([
+            ReferenceBox(frame=frame_row, class_name=cls, track_id=int(tid), attrs=_attrs_at(labels, m),
+                         **ReferenceBox.geometry_kwargs(box))
+            for m, (box, cls, tid) in enumerate(zip(labels.boxes, labels.classes, labels.track_ids))
+        ])
+        DontCareRegion.objects.bulk_create([
+            DontCareRegion(frame=frame_row, bbox2d=[float(v) for v in region]) for region in labels.dontcare
+        ])
+    else:  # the source's labels become automatic proposals for workers to accept or fix
+        Proposal.objects.bulk_create([
+            Proposal(frame=frame_row, kind=Proposal.Kind.AUTO, ordinal=m, track_key=int(tid) if tid >= 0 else None,
+                     class_name=cls, score=1.0, model_name="import", model_version="import-1",
+                     **Proposal.geometry_kwargs(box))
+            for m, (box, cls, tid) in enumerate(zip(labels.boxes, labels.classes, labels.track_ids))
+        ])
+
+
+def _json_safe(value):
+    """Plain JSON values: NaN and inf (which JSON has not) become None."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _attrs_at(labels, m: int) -> dict:
+    return {key: _json_safe(np.asarray(values[m]).tolist()) for key, values in labels.attrs.items()}
+
+
+def import_scenes(project: Project, scenes: Iterable[EngineScene], labels: str = "reference",
+                  progress: Callable[[int], None] | None = None) -> list[ImportResult]:
+    """Import several scenes; a broken one is reported and skipped, the others still land."""
+    results = []
+    for scene in scenes:
+        try:
+            results.append(import_engine_scene(project, scene, labels, progress))
+        except InputError as exc:
+            results.append(ImportResult(None, False, scene.scene_id, str(exc)))
+    return results

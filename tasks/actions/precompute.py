@@ -1,0 +1,118 @@
+"""Precompute: per-frame segmentation and automatic box proposals, then per-scene track linking.
+
+Every step is keyed by (frame or scene, step, model version) in PrecomputeRun: a step that already
+ran is skipped, and a step that died half-way left nothing (each writes in one transaction), so a
+redelivered job simply runs again.
+"""
+
+from __future__ import annotations
+
+import gzip
+import time
+
+import numpy as np
+from django.db import IntegrityError, transaction
+from django.db.models import F
+
+from tasks.actions.frames import load_frame_points, save_file
+from tasks.models import Frame, PrecomputeRun, Proposal, Scene
+
+FRAME_STEP = "frame"
+TRACKS_STEP = "tracks"
+
+
+def model_version() -> str:
+    """Names the engine pieces that produce proposals; a new version recomputes everything."""
+    from sane import proposals
+
+    return proposals.proposer_version()
+
+
+def mark_scene(scene_id: int, status: str, message: str = "", progress: float | None = None) -> None:
+    fields = {"status": status, "status_message": message}
+    if progress is not None:
+        fields["progress"] = progress
+    Scene.objects.filter(pk=scene_id).update(**fields)
+
+
+def _update_progress(scene_id: int, version: str) -> None:
+    done = PrecomputeRun.objects.filter(scene_id=scene_id, step=FRAME_STEP, model_version=version).count()
+    total = Frame.objects.filter(scene_id=scene_id).count() or 1
+    # the tracks step is the last tenth of the work
+    Scene.objects.filter(pk=scene_id).update(progress=0.9 * done / total, status=Scene.Status.RUNNING)
+
+
+def precompute_frame(frame_id: int, version: str) -> dict:
+    frame = Frame.objects.select_related("scene").get(pk=frame_id)
+    if PrecomputeRun.objects.filter(frame=frame, step=FRAME_STEP, model_version=version).exists():
+        return {"frame": frame_id, "skipped": True}
+    from sane import proposals
+
+    started = time.perf_counter()
+    points = load_frame_points(frame)
+    result = proposals.propose_frame(points)
+    seg_blob = gzip.compress(result.class_ids.astype(np.int8).tobytes(), mtime=0)
+    seg_name = save_file(f"segmentation/scene-{frame.scene_id}/{frame.index:06d}.seg.gz", seg_blob)
+    try:
+        with transaction.atomic():
+            Proposal.objects.filter(frame=frame, kind=Proposal.Kind.AUTO, model_version=version).delete()
+            Proposal.objects.bulk_create([
+                Proposal(frame=frame, kind=Proposal.Kind.AUTO, ordinal=i, class_name=cls, score=float(score),
+                         point_count=int(count), model_name=result.model_name, model_version=version,
+                         **Proposal.geometry_kwargs(box))
+                for i, (box, cls, score, count) in enumerate(
+                    zip(result.boxes, result.classes, result.scores, result.point_counts))
+            ])
+            Frame.objects.filter(pk=frame.pk).update(segmentation_file=seg_name)
+            PrecomputeRun.objects.create(scene_id=frame.scene_id, frame=frame, step=FRAME_STEP, model_version=version,
+                                         seconds=time.perf_counter() - started,
+                                         info={"proposals": len(result.boxes)})
+    except IntegrityError:  # another delivery of the same job finished first: nothing to add
+        return {"frame": frame_id, "skipped": True}
+    _update_progress(frame.scene_id, version)
+    return {"frame": frame_id, "proposals": len(result.boxes)}
+
+
+def precompute_tracks(scene_id: int, version: str) -> dict:
+    """Link the frames' proposals into tracks and fill gaps with tracked proposals."""
+    scene = Scene.objects.get(pk=scene_id)
+    if PrecomputeRun.objects.filter(scene=scene, frame=None, step=TRACKS_STEP, model_version=version).exists():
+        return {"scene": scene_id, "skipped": True}
+    from sane import proposals
+
+    started = time.perf_counter()
+    frames = list(scene.frames.order_by("index"))
+    rows_by_frame = []
+    for frame in frames:
+        rows_by_frame.append(list(frame.proposals.filter(kind=Proposal.Kind.AUTO, model_version=version)
+                                  .order_by("ordinal")))
+    boxes = [np.array([r.as_array() for r in rows]).reshape(-1, 7) for rows in rows_by_frame]
+    classes = [[r.class_name for r in rows] for rows in rows_by_frame]
+    poses = [f.pose_array() for f in frames] if scene.has_poses else None
+    times = [f.timestamp if f.timestamp is not None else 0.1 * f.index for f in frames]
+    linked = proposals.link_tracks(boxes, classes, poses=poses, timestamps=times)
+    try:
+        with transaction.atomic():
+            Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACKED, model_version=version).delete()
+            for rows, keys in zip(rows_by_frame, linked.track_ids):
+                for row, key in zip(rows, keys):
+                    row.track_key = int(key)
+                Proposal.objects.bulk_update(rows, ["track_key"])
+            Proposal.objects.bulk_create([
+                Proposal(frame=frames[fi], kind=Proposal.Kind.TRACKED, ordinal=i, track_key=int(key),
+                         class_name=cls, score=float(score), model_name="tracker", model_version=version,
+                         **Proposal.geometry_kwargs(box))
+                for fi, items in enumerate(linked.filled)
+                for i, (key, box, cls, score) in enumerate(items)
+            ])
+            PrecomputeRun.objects.create(scene=scene, frame=None, step=TRACKS_STEP, model_version=version,
+                                         seconds=time.perf_counter() - started,
+                                         info={"tracks": int(linked.n_tracks)})
+    except IntegrityError:
+        return {"scene": scene_id, "skipped": True}
+    mark_scene(scene_id, Scene.Status.READY, "", progress=1.0)
+    return {"scene": scene_id, "tracks": int(linked.n_tracks)}
+
+
+def reset_progress(scene: Scene) -> None:
+    Scene.objects.filter(pk=scene.pk).update(status=Scene.Status.QUEUED, status_message="", progress=F("progress") * 0)

@@ -1,0 +1,180 @@
+"""Admin for project managers: projects, scenes (status, progress), frames, labels, tasks, assignments."""
+
+from __future__ import annotations
+
+from django import forms
+from django.contrib import admin, messages
+from django.shortcuts import get_object_or_404, redirect, render
+from django.urls import path, reverse
+from django.utils.html import format_html
+
+from sane.errors import InputError
+from tasks.actions.importing import LABEL_MODES, import_scenes
+from tasks.actions.tasks import create_tasks_for_scene
+from tasks.jobs import start_precompute
+from tasks.models import (
+    AnnotationEvent,
+    AnnotationTask,
+    Assignment,
+    Box,
+    Frame,
+    Project,
+    Proposal,
+    ReferenceBox,
+    Scene,
+)
+
+
+class ReadOnlyAdmin(admin.ModelAdmin):
+    """Machine- or import-made rows: visible, filterable, never edited by hand."""
+
+    def has_add_permission(self, request, obj=None):
+        return False
+
+    def has_change_permission(self, request, obj=None):
+        return False
+
+
+class ImportForm(forms.Form):
+    path = forms.CharField(required=False, help_text="a data folder or JSON scene file on the server")
+    labels = forms.ChoiceField(choices=[(m, m) for m in LABEL_MODES], initial="reference")
+    synthetic = forms.IntegerField(min_value=0, max_value=20, initial=0, help_text="synthetic scenes to add")
+    synthetic_frames = forms.IntegerField(min_value=1, max_value=200, initial=10)
+
+
+@admin.register(Project)
+class ProjectAdmin(admin.ModelAdmin):
+    list_display = ("name", "scene_count", "assignments_per_task", "gold_share", "reward_cents", "created_at")
+    search_fields = ("name", "description")
+
+    @admin.display(description="scenes")
+    def scene_count(self, obj):
+        return obj.scenes.count()
+
+    def get_urls(self):
+        return [path("<int:pk>/import/", self.admin_site.admin_view(self.import_view), name="tasks_project_import")] \
+            + super().get_urls()
+
+    def import_view(self, request, pk):
+        project = get_object_or_404(Project, pk=pk)
+        form = ImportForm(request.POST or None)
+        error = ""
+        if request.method == "POST" and form.is_valid():
+            from sane.io import load_dataset
+
+            scenes = []
+            try:
+                if form.cleaned_data["path"]:
+                    scenes.extend(load_dataset(form.cleaned_data["path"]))
+                if form.cleaned_data["synthetic"]:
+                    from sane.synthetic import SyntheticConfig, make_scene
+
+                    n_frames = form.cleaned_data["synthetic_frames"] or 10
+                    scenes.extend(make_scene(SyntheticConfig(seed=i, n_frames=n_frames))
+                                  for i in range(form.cleaned_data["synthetic"]))
+            except InputError as exc:
+                error = f"cannot read: {exc}"
+            else:
+                for r in import_scenes(project, scenes, form.cleaned_data["labels"]):
+                    if r.error:
+                        messages.error(request, f"{r.name}: {r.error}")
+                    else:
+                        messages.success(request, f"{r.name}: {'imported' if r.created else 'already there'}")
+                return redirect(reverse("admin:tasks_scene_changelist") + f"?project__id__exact={pk}")
+        context = {**self.admin_site.each_context(request), "form": form, "project": project, "error": error,
+                   "title": f"Import scenes into {project}", "opts": self.model._meta}
+        return render(request, "admin/tasks/import_scenes.html", context)
+
+    def render_change_form(self, request, context, *args, obj=None, **kwargs):
+        if obj is not None:
+            context["import_url"] = reverse("admin:tasks_project_import", args=[obj.pk])
+        return super().render_change_form(request, context, *args, obj=obj, **kwargs)
+
+
+@admin.register(Scene)
+class SceneAdmin(admin.ModelAdmin):
+    list_display = ("name", "project", "layout", "frame_count", "has_poses", "status", "progress_bar", "updated_at")
+    list_filter = ("project", "layout", "status", "has_poses")
+    search_fields = ("name", "source")
+    readonly_fields = ("source", "layout", "source_key", "frame_count", "has_poses", "status", "progress",
+                       "status_message", "created_at", "updated_at")
+    actions = ["precompute", "create_tasks"]
+
+    @admin.display(description="progress")
+    def progress_bar(self, obj):
+        return format_html('<progress value="{}" max="100"></progress> {}%', int(obj.progress * 100),
+                           int(obj.progress * 100))
+
+    @admin.action(description="Precompute segmentation, proposals and tracks")
+    def precompute(self, request, queryset):
+        for scene in queryset:
+            start_precompute(scene)
+        self.message_user(request, f"precompute queued for {queryset.count()} scene(s)")
+
+    @admin.action(description="Create annotation tasks (frame ranges of the project's size)")
+    def create_tasks(self, request, queryset):
+        made = sum(len(create_tasks_for_scene(scene)) for scene in queryset)
+        self.message_user(request, f"{made} task(s) created", messages.SUCCESS)
+
+
+@admin.register(Frame)
+class FrameAdmin(ReadOnlyAdmin):
+    list_display = ("scene", "index", "frame_id", "point_count", "payload_kb", "timestamp")
+    list_filter = ("scene__project", "scene")
+    search_fields = ("frame_id", "scene__name")
+    list_select_related = ("scene",)
+
+    @admin.display(description="payload (kB)")
+    def payload_kb(self, obj):
+        return round(obj.payload_bytes / 1024)
+
+
+@admin.register(Proposal)
+class ProposalAdmin(ReadOnlyAdmin):
+    list_display = ("frame", "kind", "class_name", "track_key", "score", "point_count", "model_version")
+    list_filter = ("kind", "class_name", "model_version", "frame__scene")
+    search_fields = ("frame__scene__name", "class_name")
+    list_select_related = ("frame__scene",)
+
+
+@admin.register(ReferenceBox)
+class ReferenceBoxAdmin(ReadOnlyAdmin):
+    list_display = ("frame", "class_name", "track_id", "x", "y", "length", "width", "yaw")
+    list_filter = ("class_name", "frame__scene__project", "frame__scene")
+    search_fields = ("frame__scene__name", "class_name")
+    list_select_related = ("frame__scene",)
+
+
+class AssignmentInline(admin.TabularInline):
+    model = Assignment
+    extra = 0
+    fields = ("worker", "user", "status", "started_at", "submitted_at")
+    readonly_fields = ("started_at", "submitted_at")
+
+
+@admin.register(AnnotationTask)
+class AnnotationTaskAdmin(admin.ModelAdmin):
+    list_display = ("scene", "frame_start", "frame_end", "status", "assignments_wanted", "created_at")
+    list_filter = ("status", "scene__project")
+    search_fields = ("scene__name",)
+    inlines = [AssignmentInline]
+
+
+@admin.register(Assignment)
+class AssignmentAdmin(admin.ModelAdmin):
+    list_display = ("task", "worker", "user", "status", "tool_config", "started_at", "submitted_at")
+    list_filter = ("status", "tool_config", "task__scene__project")
+    search_fields = ("worker__external_id", "user__username", "token")
+    readonly_fields = ("token",)
+
+
+@admin.register(Box)
+class BoxAdmin(ReadOnlyAdmin):
+    list_display = ("assignment", "frame", "track_id", "class_name", "source", "locked", "version", "deleted")
+    list_filter = ("source", "class_name", "locked", "deleted")
+
+
+@admin.register(AnnotationEvent)
+class AnnotationEventAdmin(ReadOnlyAdmin):
+    list_display = ("assignment", "kind", "frame", "box", "at")
+    list_filter = ("kind",)

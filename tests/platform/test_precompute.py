@@ -1,0 +1,110 @@
+"""Precompute: proposals for every frame, tracks per scene; idempotent; survives a killed worker."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from django.core.management import call_command
+
+from tasks.actions import precompute
+from tasks.jobs import start_precompute
+from tasks.models import Frame, PrecomputeRun, Proposal, Scene
+from tests.platform.fixtures import media_dir, worker_database_url  # noqa: F401
+
+
+def _import_synthetic(frames=3):
+    call_command("import_scenes", "--project", "p", "--synthetic", "1", "--synthetic-frames", str(frames),
+                 verbosity=0)
+    return Scene.objects.get()
+
+
+@pytest.mark.django_db
+def test_eager_precompute_stores_proposals_and_tracks(media_dir, settings):
+    scene = _import_synthetic(3)
+    start_precompute(scene)  # no broker: runs in-process
+    scene.refresh_from_db()
+    assert scene.status == Scene.Status.READY and scene.progress == 1.0
+    auto = Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.AUTO)
+    assert auto.count() >= 3
+    assert not auto.filter(track_key=None).exists()  # every proposal belongs to a track
+    assert all(f.segmentation_file for f in scene.frames.all())
+    # running it again adds nothing
+    before = (Proposal.objects.count(), PrecomputeRun.objects.count())
+    start_precompute(scene)
+    assert (Proposal.objects.count(), PrecomputeRun.objects.count()) == before
+
+
+@pytest.mark.django_db
+def test_frame_job_twice_is_a_no_op(media_dir):
+    scene = _import_synthetic(1)
+    frame = scene.frames.get()
+    version = precompute.model_version()
+    first = precompute.precompute_frame(frame.pk, version)
+    n = Proposal.objects.count()
+    second = precompute.precompute_frame(frame.pk, version)
+    assert second["skipped"] and not first.get("skipped")
+    assert Proposal.objects.count() == n
+
+
+def _worker_env(media_dir):
+    return {"DATABASE_URL": worker_database_url(), "MEDIA_ROOT": str(media_dir), "CELERY_VISIBILITY_TIMEOUT": "8"}
+
+
+def _wait_ready(scene_id, timeout=300):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        scene = Scene.objects.get(pk=scene_id)
+        if scene.status in (Scene.Status.READY, Scene.Status.FAILED):
+            return scene
+        time.sleep(0.5)
+    raise AssertionError(f"scene {scene_id} not ready after {timeout} s: {Scene.objects.get(pk=scene_id).status}")
+
+
+def _send(client_app, scene):
+    """Queue the same chord the platform queues, through the real broker."""
+    from celery import chord
+
+    version = precompute.model_version()
+    header = [client_app.signature("tasks.precompute_frame", args=(fid, version)).set(immutable=True)
+              for fid in scene.frames.order_by("index").values_list("pk", flat=True)]
+    return chord(header, app=client_app)(client_app.signature("tasks.precompute_tracks", args=(scene.pk, version)))
+
+
+@pytest.mark.celery_worker
+@pytest.mark.django_db(transaction=True)
+def test_real_worker_precomputes_real_kitti_scene(kitti_tracking_dir, media_dir, celery_worker_factory, client_app):
+    call_command("import_scenes", "--project", "p", str(kitti_tracking_dir / "training"), verbosity=0)
+    scene = Scene.objects.order_by("frame_count").first()  # the 5-frame sequence
+    celery_worker_factory(env=_worker_env(media_dir))
+    _send(client_app, scene).get(timeout=300)
+    scene = _wait_ready(scene.pk)
+    assert scene.status == Scene.Status.READY
+    assert Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.AUTO).count() >= scene.frame_count
+    before = (Proposal.objects.count(), PrecomputeRun.objects.count())
+    _send(client_app, scene).get(timeout=300)
+    assert (Proposal.objects.count(), PrecomputeRun.objects.count()) == before
+
+
+@pytest.mark.celery_worker
+@pytest.mark.django_db(transaction=True)
+def test_killed_worker_is_redelivered_and_completes(kitti_tracking_dir, media_dir, celery_worker_factory,
+                                                   client_app):
+    call_command("import_scenes", "--project", "p", str(kitti_tracking_dir / "training"), verbosity=0)
+    scene = Scene.objects.order_by("-frame_count").first()  # the 12-frame sequence
+    worker = celery_worker_factory(env=_worker_env(media_dir))
+    _send(client_app, scene)
+    deadline = time.monotonic() + 240
+    while PrecomputeRun.objects.filter(scene=scene).count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    done_before_kill = PrecomputeRun.objects.filter(scene=scene).count()
+    worker.kill(9)  # SIGKILL mid-scene: its current job is unacknowledged
+    assert done_before_kill < scene.frame_count
+    celery_worker_factory(env=_worker_env(media_dir))
+    scene = _wait_ready(scene.pk, timeout=400)
+    assert scene.status == Scene.Status.READY
+    assert PrecomputeRun.objects.filter(scene=scene, step="frame").count() == Frame.objects.filter(scene=scene).count()
+    # no duplicates from the redelivery
+    for frame in scene.frames.all():
+        ordinals = list(frame.proposals.filter(kind="auto").values_list("ordinal", flat=True))
+        assert len(ordinals) == len(set(ordinals))
