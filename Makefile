@@ -33,6 +33,7 @@ demo: setup
 	$(PY) manage.py runserver $(HOST):$(PORT)
 
 test: setup
+	bash scripts/ensure-chromium.sh
 	$(PY) manage.py check
 	$(PY) -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing" >&2; exit 1; fi; exit $$rc
