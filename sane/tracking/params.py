@@ -1,0 +1,116 @@
+"""Every knob of guided tracking in one dataclass, with the defaults the benchmark was tuned with.
+
+The paper publishes neither its padding nor its strides; the values below were chosen with the
+tracking benchmark (``sane/bench/tracking.py``) on the KITTI tracking sample and, as a check
+that they generalise, on seeded synthetic streets (``sane.synthetic``): whole-rule settings, never
+per frame or per object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class TrackingParams:
+    """Parameters of the motion model, the greedy search, backtracking and refinement.
+
+    Lengths are metres, angles radians, times seconds.
+    """
+
+    # --- motion model (a constant-velocity Kalman filter per track) ---------------------------
+    dt: float = 0.1
+    """Frame period used when observations carry no timestamps (KITTI: 10 Hz)."""
+    yaw_rate: bool = True
+    """Also estimate a yaw rate, so turning vehicles keep turning (KITTI: chained iou_5 0.83 ->
+    0.87). Its process noise ``yaw_accel_std`` keeps the jitter of annotated yaws from being
+    extrapolated far."""
+    init_velocity_std: float = 10.0
+    """Prior std of the velocity of a track seen once (m/s): large, the first box says nothing."""
+    init_yaw_rate_std: float = 1.0
+    accel_std: float = 2.0
+    """White-noise acceleration (m/s^2) of the process model: how fast speed may change."""
+    yaw_accel_std: float = 1.0
+    """Same for the yaw rate (rad/s^2) when ``yaw_rate`` is on; for yaw itself (rad/sqrt(s))."""
+    size_std: float = 0.01
+    """Process noise of the size (m/sqrt(s)): sizes of one object barely change."""
+    meas_pos_std: float = 0.05
+    meas_yaw_std: float = 0.05
+    meas_size_std: float = 0.02
+    """Measurement noise of an annotated box: small, annotated boxes are the truth we follow."""
+    proposal_std: float = 0.2
+    """Position std to give a tracker proposal fed back as history without confirmation (m):
+    such boxes are weaker evidence than annotated ones, so the filter stays open to the points."""
+    max_history: int = 10
+    """Only the latest observations of a track feed its filter (older motion is stale)."""
+
+    # --- greedy search (Algorithm 2) ----------------------------------------------------------
+    padding: float = 1.0
+    """Half-width of the candidate grid around the prediction (the paper's s_p)."""
+    adaptive_padding: bool = True
+    """Shrink the padding to ``padding_sigmas`` x the predicted position std of the filter (never
+    below ``min_padding``): a track with a known velocity needs a smaller search window."""
+    padding_sigmas: float = 3.0
+    min_padding: float = 0.3
+    stride: float = 0.1
+    """Distance between neighbouring candidates (the grid has 2*round(padding/stride)+1 per axis,
+    the paper's s_num = 2*padding/stride)."""
+    max_steps_per_axis: int = 10
+    """Caps the grid at (2*max_steps+1)^2 candidates: large paddings get a coarser stride."""
+    yaw_offsets: tuple[float, ...] = ()
+    """Extra yaw offsets tried at every grid position besides 0 (e.g. (-0.05, 0.05))."""
+    max_depth: int = 8
+    """Recursion limit of the search (each level recentres the grid on the best candidate)."""
+    min_points: int = 5
+    """Fewer points than this in the best candidate: keep the motion prediction."""
+    ground_margin: float = 0.25
+    """Points lower than the box bottom + this margin are treated as ground and ignored."""
+    local_ground: bool = True
+    """Estimate the ground height under each box from the crop (a low percentile of z near the
+    box) and use ``max(box bottom, local ground) + ground_margin`` as the floor."""
+    dist_tolerance: float = float("inf")
+    """A candidate with the same count replaces the current one only if it brings the points
+    this much closer to the edges on average (m). Infinite by default: as in the paper, the box
+    moves only when the count improves (the tie-break picks among the best counts); sliding over
+    a plateau of equal counts pulled small objects (pedestrians) off their centre."""
+
+    # --- backtracking (Algorithm 3) -----------------------------------------------------------
+    backtrack_step: float = 0.05
+    """The recorded search path is resampled at this spacing, so backing off is fine-grained."""
+    overlap_area: float = 1e-3
+    """Two boxes overlap when their rotated BEV intersection exceeds this area (m^2)."""
+
+    # --- refinement (Algorithm 2 again, much smaller padding) ---------------------------------
+    refine: bool = True
+    refine_padding: float = 0.2
+    refine_stride: float = 0.025
+    """Fine enough to put a face on its points; 17 x 17 candidates."""
+
+    # --- blend with the prediction --------------------------------------------------------
+    search_std: float = 0.08
+    """How far a searched position may be from the object (m), read as a measurement std: the
+    final centre is the Kalman blend of prediction and search (0 disables the blend)."""
+
+    def __post_init__(self):
+        from sane.errors import InputError
+
+        positive = ("dt", "stride", "refine_stride", "backtrack_step", "padding_sigmas")
+        for name in positive:
+            if not float(getattr(self, name)) > 0:
+                raise InputError(f"tracking params: {name} must be > 0, got {getattr(self, name)}")
+        non_negative = ("padding", "min_padding", "refine_padding", "search_std", "overlap_area",
+                        "accel_std", "yaw_accel_std", "size_std", "ground_margin", "min_points")
+        for name in non_negative:
+            if float(getattr(self, name)) < 0:
+                raise InputError(f"tracking params: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("meas_pos_std", "meas_yaw_std", "meas_size_std", "proposal_std",
+                     "init_velocity_std", "init_yaw_rate_std"):
+            if not float(getattr(self, name)) > 0:
+                raise InputError(f"tracking params: {name} must be > 0, got {getattr(self, name)}")
+        self.yaw_offsets = tuple(float(y) for y in self.yaw_offsets)
+
+    def replace(self, **changes) -> "TrackingParams":
+        """A copy with some fields changed."""
+        from dataclasses import replace
+
+        return replace(self, **changes)

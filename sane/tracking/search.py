@@ -1,0 +1,176 @@
+"""Greedy search (the paper's Algorithm 2): slide a box over a grid to where it holds most points.
+
+Around the current centre, a (2n+1) x (2n+1) grid of offsets (along and across the box heading,
+optionally at a few yaw offsets) is scored by the number of non-ground points inside each
+candidate; ties are broken by the smallest mean point-to-nearest-edge distance in bird's-eye view
+(the object's visible faces then sit on the box's edges). The grid is re-centred on the winner and
+searched again while the count improves (or, at equal count, the edge distance clearly improves).
+
+Everything per level is vectorised over a local crop of the points: with the grid laid out in the
+box's own axes, "inside along l" and "inside along w" are separable, so all counts are one matrix
+product (candidates_l, N) @ (N, candidates_w). The only Python loops run over recursion levels and
+yaw offsets.
+
+The visited centres are returned as the search path, which backtracking walks back along.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sane.boxes import wrap_yaw
+from sane.tracking.params import TrackingParams
+from sane.tracking.pointgrid import PointGrid
+
+
+@dataclass
+class SearchResult:
+    box: np.ndarray  # (7,) the chosen box
+    path: np.ndarray  # (P, 7) boxes visited, path[0] is the start, path[-1] is ``box``
+    count: int  # points inside the chosen box (non-ground)
+    mean_edge_dist: float  # mean point-to-edge distance of those points (m)
+    fell_back: bool  # True when too few points: the start box was kept
+    floor: float = -np.inf  # ground height used (points below it were ignored)
+    # the crop searched last (non-ground points within ``crop_half`` of ``crop_centre``), so a
+    # refinement nearby can reuse it instead of cropping the frame again
+    crop_points: np.ndarray | None = None
+    crop_centre: np.ndarray | None = None
+    crop_half: float = 0.0
+
+    def covers(self, box: np.ndarray, padding: float) -> bool:
+        """Whether a search of ``box`` with ``padding`` stays inside the stored crop."""
+        if self.crop_points is None:
+            return False
+        need = 0.5 * float(np.hypot(box[3], box[4])) + padding * np.sqrt(2.0) + max(padding, 0.5)
+        off = float(np.max(np.abs(np.asarray(box[:2]) - self.crop_centre)))
+        return off + need <= self.crop_half
+
+
+def ground_floor(xyz: np.ndarray, box: np.ndarray, params: TrackingParams) -> float:
+    """Height under which points count as ground for this box.
+
+    The box bottom + ``ground_margin``; with ``local_ground`` the bottom is raised to the local
+    ground (a low percentile of the heights near the box bottom) when the box sinks below it.
+    """
+    bottom = float(box[2] - box[5] / 2.0)
+    if params.local_ground and xyz.shape[0]:
+        z = xyz[:, 2]
+        near = z[(z > bottom - 1.0) & (z < bottom + 0.6)]
+        if near.size >= 10:
+            k = near.size // 10  # the 10th percentile, without a full sort
+            bottom = max(bottom, float(np.partition(near, k)[k]))
+    return bottom + params.ground_margin
+
+
+def _grid(padding: float, stride: float, max_steps: int) -> np.ndarray:
+    n = int(max(0, min(round(padding / max(stride, 1e-6)), max_steps)))
+    if n == 0:
+        return np.zeros(1)
+    return np.linspace(-padding, padding, 2 * n + 1)
+
+
+def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws):
+    """Best candidate around ``box`` among offsets x offsets x yaws.
+
+    Returns (count, mean edge distance, new box) of the best candidate and the centre's own
+    (count, mean edge distance).
+    """
+    hl, hw = box[3] / 2.0, box[4] / 2.0
+    k = offsets.size
+    centre_idx = k // 2
+    best = (-1, np.inf, box)
+    here = (0, np.inf)
+    for dyaw in yaws:
+        yaw = box[6] + dyaw
+        c, s = np.cos(yaw), np.sin(yaw)
+        dx, dy = pts[:, 0] - box[0], pts[:, 1] - box[1]
+        qx, qy = dx * c + dy * s, -dx * s + dy * c  # points in the candidate's axes
+        lx = np.abs(qx[None, :] - offsets[:, None])  # (k, N): |along-l coordinate| per offset
+        ly = np.abs(qy[None, :] - offsets[:, None])
+        inx, iny = lx <= hl, ly <= hw
+        counts = inx.astype(np.float32) @ iny.astype(np.float32).T  # (k, k): [offset_l, offset_w]
+        cmax = counts.max() if counts.size else 0.0
+        tied = np.argwhere(counts >= cmax - 0.5) if cmax > 0 else np.zeros((0, 2), dtype=int)
+        if dyaw == 0.0:
+            tied = np.vstack([tied, [[centre_idx, centre_idx]]])  # always score the centre
+        ii, jj = tied[:, 0], tied[:, 1]
+        inside = inx[ii] & iny[jj]  # (T, N)
+        edge = np.minimum(hl - lx[ii], hw - ly[jj])
+        n_in = inside.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dist = np.where(n_in > 0, (edge * inside).sum(axis=1) / np.maximum(n_in, 1), np.inf)
+        if dyaw == 0.0:
+            here = (int(n_in[-1]), float(dist[-1]))
+            ii, jj, n_in, dist = ii[:-1], jj[:-1], n_in[:-1], dist[:-1]
+        if ii.size == 0:
+            continue
+        # among the maximal counts, the smallest mean edge distance wins
+        cand = np.flatnonzero(n_in == n_in.max())
+        pick = cand[np.argmin(dist[cand])]
+        cnt, dst = int(n_in[pick]), float(dist[pick])
+        if (cnt, -dst) > (best[0], -best[1]):
+            u, v = offsets[ii[pick]], offsets[jj[pick]]
+            nb = box.copy()
+            nb[0] += u * c - v * s
+            nb[1] += u * s + v * c
+            nb[6] = wrap_yaw(yaw)
+            best = (cnt, dst, nb)
+    return best, here
+
+
+def greedy_search(
+    xyz: np.ndarray,
+    box,
+    params: TrackingParams | None = None,
+    *,
+    padding: float | None = None,
+    stride: float | None = None,
+    floor: float | None = None,
+    dist_tolerance: float | None = None,
+) -> SearchResult:
+    """Algorithm 2 for one box over the points ``xyz`` (N, >=3) of the frame it is searched in
+    (or a ``PointGrid`` of them).
+
+    ``padding``/``stride`` default to the params' search values (refinement passes smaller ones).
+    ``floor``: ground height to ignore points below (computed from the crop when None).
+    ``dist_tolerance`` overrides the params' one.
+    """
+    params = params or TrackingParams()
+    start = np.asarray(box, dtype=np.float64).reshape(7).copy()
+    pad = params.padding if padding is None else float(padding)
+    tol = params.dist_tolerance if dist_tolerance is None else float(dist_tolerance)
+    step = params.stride if stride is None else float(stride)
+    offsets = _grid(pad, step, params.max_steps_per_axis)
+    yaws = (0.0,) + tuple(float(y) for y in params.yaw_offsets if y != 0.0)
+    half_diag = 0.5 * float(np.hypot(start[3], start[4]))
+    reach = half_diag + pad * np.sqrt(2.0)
+    margin = max(pad, 0.5)
+    top = start[2] + start[5] / 2.0
+    grid = xyz if isinstance(xyz, PointGrid) else PointGrid(xyz, use_grid=False)
+    near = grid.crop(start, reach + margin, start[2] - start[5] / 2.0 - 1.0, top)
+    if floor is None:
+        floor = ground_floor(near, start, params)
+    crop_centre = start[:2].copy()
+    pts = near[near[:, 2] >= floor]
+
+    current = start
+    path = [start.copy()]
+    count, dist = -1, np.inf
+    for _ in range(max(int(params.max_depth), 1)):
+        if np.max(np.abs(current[:2] - crop_centre)) > margin:  # drifted off the crop: re-crop
+            crop_centre = current[:2].copy()
+            pts = grid.crop(current, reach + margin, floor, top)
+        (cnt, dst, nb), here = _evaluate(pts, current, offsets, yaws)
+        if count < 0:
+            count, dist = here
+        better = cnt > count or (cnt == count and dst < dist - tol)
+        if not better:
+            break
+        count, dist, current = cnt, dst, nb
+        path.append(nb.copy())
+    kept = dict(floor=floor, crop_points=pts, crop_centre=crop_centre, crop_half=reach + margin)
+    if count < params.min_points:
+        return SearchResult(start, start[None, :].copy(), max(count, 0), dist, True, **kept)
+    return SearchResult(current, np.array(path), count, dist, False, **kept)
