@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from sane.boxes import transform_boxes, wrap_yaw
+from sane.tracking.motion import MotionModel
 
 PROPOSER_VERSION = "1"
 CLUSTER_RADIUS = 0.5  # metres: foreground points closer than this belong to one cluster
@@ -115,17 +116,17 @@ def link_tracks(boxes_per_frame, classes_per_frame, poses=None, timestamps=None,
     world = [transform_boxes(b, poses[i]) if poses is not None else np.asarray(b, dtype=np.float64).reshape(-1, 7)
              for i, b in enumerate(boxes_per_frame)]
     track_ids = [np.full(len(b), -1, dtype=np.int64) for b in world]
-    # live tracks: id -> (last frame, last world box, velocity xy, class)
-    live: dict[int, tuple[int, np.ndarray, np.ndarray, str]] = {}
+    # live tracks: id -> (last frame, Kalman motion model, class); the tracker's own filter predicts
+    live: dict[int, tuple[int, MotionModel, str]] = {}
     history: dict[int, list[tuple[int, np.ndarray, str]]] = {}
     next_id = 0
     for t in range(n_frames):
         cur = world[t]
         ids = [k for k, v in live.items() if t - v[0] <= max_gap + 1]
         if ids and len(cur):
-            pred = np.array([live[k][1][:2] + live[k][2] * (times[t] - times[live[k][0]]) for k in ids])
+            pred = np.array([live[k][1].predict(times[t])[0][:2] for k in ids])
             cost = np.linalg.norm(pred[:, None, :] - cur[None, :, :2], axis=2)
-            same_class = np.array([[live[k][3] == c for c in classes_per_frame[t]] for k in ids])
+            same_class = np.array([[live[k][2] == c for c in classes_per_frame[t]] for k in ids])
             cost = cost + np.where(same_class, 0.0, 1.0)
             rows, cols = linear_sum_assignment(cost)
             for r, c in zip(rows, cols):
@@ -137,12 +138,12 @@ def link_tracks(boxes_per_frame, classes_per_frame, poses=None, timestamps=None,
                 key = next_id
                 next_id += 1
                 track_ids[t][c] = key
-                velocity = np.zeros(2)
+                model = MotionModel()
+                model.initiate(cur[c], times[t])
             else:
-                last_t, last_box, _, _ = live[key]
-                dt = max(times[t] - times[last_t], 1e-3)
-                velocity = (cur[c, :2] - last_box[:2]) / dt
-            live[key] = (t, cur[c].copy(), velocity, classes_per_frame[t][c])
+                model = live[key][1]
+                model.update(cur[c], times[t])
+            live[key] = (t, model, classes_per_frame[t][c])
             history.setdefault(key, []).append((t, cur[c].copy(), classes_per_frame[t][c]))
     filled: list[list[tuple]] = [[] for _ in range(n_frames)]
     for key, items in history.items():
