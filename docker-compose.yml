@@ -74,6 +74,13 @@ services:
       timeout: 10s
       retries: 5
 
+  beat:
+    build: .
+    command: celery -A sane_platform beat --loglevel=INFO
+    environment: *app-env
+    depends_on:
+      redis: { condition: service_healthy }
+
 volumes:
   pgdata:
   redisdata:

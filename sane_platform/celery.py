@@ -23,6 +23,13 @@ class SaneTask(Task):
     retry_jitter = True
 
 
+# Periodic crowd jobs, run by `celery -A sane_platform beat` (one beat process per deployment).
+BEAT_SCHEDULE = {
+    "workers-sync-publications": {"task": "workers.sync_publications", "schedule": 300.0},
+    "workers-apply-approval-policy": {"task": "workers.apply_approval_policy", "schedule": 600.0},
+    "workers-retry-payments": {"task": "workers.retry_payments", "schedule": 900.0},
+}
+
 app = Celery("sane_platform", task_cls=SaneTask)
 app.config_from_object("django.conf:settings", namespace="CELERY")
 app.conf.update(
@@ -36,6 +43,7 @@ app.conf.update(
     broker_connection_retry_on_startup=True,
     # a job redelivered after a lost worker comes back after this long (Redis transport)
     broker_transport_options={"visibility_timeout": int(os.environ.get("CELERY_VISIBILITY_TIMEOUT", "3600"))},
+    beat_schedule=BEAT_SCHEDULE,
     result_expires=int(os.environ.get("CELERY_RESULT_EXPIRES", str(7 * 24 * 3600))),
 )
 app.autodiscover_tasks(["tasks", "workers"], related_name="jobs")

@@ -1,0 +1,131 @@
+"""A visitor becomes a worker with an assignment: built-in start links and MTurk's accepted HIT.
+
+Limits are checked under a lock on the publication row, so two visitors cannot both take the last slot.
+"""
+
+from __future__ import annotations
+
+import secrets
+from urllib.parse import urlsplit
+
+from django.db import IntegrityError, transaction
+from django.db.models import Q
+from django.utils import timezone
+
+from tasks.models import Assignment
+from workers import conf
+from workers.errors import Refused
+from workers.models import CrowdAssignment, CrowdPolicy, Publication, QualificationResult, Worker
+
+# assignments that hold one of a task's slots (an expired or rejected one frees it)
+HOLDS_SLOT = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS, Assignment.Status.SUBMITTED,
+              Assignment.Status.APPROVED)
+
+
+def new_builtin_worker(external_id: str = "", display_name: str = "") -> Worker:
+    """A built-in worker: the marketplace's participant id when there is one, else a fresh random id."""
+    return Worker.objects.create(backend="builtin", external_id=external_id or f"anon-{secrets.token_hex(8)}",
+                                 display_name=display_name[:200])
+
+
+def _open_publication(publication: Publication, backend: str) -> Publication:
+    pub = Publication.objects.select_for_update(of=("self",)).select_related("task__scene__project") \
+        .get(pk=publication.pk)
+    if pub.backend != backend:
+        raise Refused("this link belongs to another crowd backend")
+    if pub.status != Publication.Status.PUBLISHED or (pub.expires_at and pub.expires_at <= timezone.now()):
+        raise Refused("this task is no longer offered")
+    return pub
+
+
+def _check_worker(worker: Worker, pub: Publication, policy: CrowdPolicy) -> None:
+    if worker.blocked:
+        raise Refused("this worker account may not take tasks")
+    project = pub.task.scene.project
+    taken = Assignment.objects.filter(worker=worker, task__scene__project=project, status__in=HOLDS_SLOT).count()
+    if taken >= policy.max_assignments_per_worker:
+        raise Refused(f"you have reached the limit of {policy.max_assignments_per_worker} assignments in this project")
+    if policy.required_qualification and not QualificationResult.objects.filter(
+            Q(project=project) | Q(project=None), worker=worker, name=policy.required_qualification,
+            passed=True).exists():
+        raise Refused(f"this task needs the qualification {policy.required_qualification!r}")
+
+
+def _check_slot(pub: Publication) -> None:
+    held = Assignment.objects.filter(task=pub.task, crowd__publication=pub, status__in=HOLDS_SLOT).count()
+    if held >= pub.max_assignments:
+        raise Refused("all assignments of this task are taken")
+
+
+def _touch(worker: Worker) -> None:
+    Worker.objects.filter(pk=worker.pk).update(last_seen_at=timezone.now())
+
+
+@transaction.atomic
+def start_builtin(publication: Publication, worker: Worker) -> Assignment:
+    """The worker's assignment on this task: resumed when it exists, else created within the limits."""
+    pub = _open_publication(publication, "builtin")
+    if worker.blocked:
+        raise Refused("this worker account may not take tasks")
+    mine = Assignment.objects.filter(task=pub.task, worker=worker).exclude(status=Assignment.Status.EXPIRED) \
+        .order_by("-created_at").first()
+    if mine is not None:
+        _touch(worker)
+        return mine
+    policy = CrowdPolicy.for_project(pub.task.scene.project)
+    _check_worker(worker, pub, policy)
+    _check_slot(pub)
+    assignment = Assignment.objects.create(task=pub.task, worker=worker)
+    CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=f"b-{secrets.token_hex(8)}")
+    _touch(worker)
+    return assignment
+
+
+def valid_submit_to(url: str) -> str:
+    """turkSubmitTo, only when it is one of MTurk's own sites (never an address a visitor chose)."""
+    parts = urlsplit(url or "")
+    origin = f"{parts.scheme}://{parts.netloc}".lower()
+    if origin not in [o.lower().rstrip("/") for o in conf.mturk_submit_origins()] or parts.path not in ("", "/"):
+        raise Refused(f"turkSubmitTo {url!r} is not an MTurk site")
+    return origin
+
+
+def accept_mturk(publication: Publication, assignment_id: str, worker_id: str, hit_id: str,
+                 submit_to: str) -> Assignment:
+    """MTurk says this worker accepted the HIT: their assignment, created once per AssignmentId."""
+    if not assignment_id or not worker_id:
+        raise Refused("MTurk did not say which worker and assignment this is")
+    submit_origin = valid_submit_to(submit_to)
+    try:
+        with transaction.atomic():
+            return _accept_mturk(publication, assignment_id, worker_id, hit_id, submit_origin)
+    except IntegrityError:  # a concurrent first load of the same assignment: the other one won
+        with transaction.atomic():
+            return _accept_mturk(publication, assignment_id, worker_id, hit_id, submit_origin)
+
+
+def _accept_mturk(publication, assignment_id, worker_id, hit_id, submit_origin) -> Assignment:
+    pub = _open_publication(publication, "mturk")
+    if hit_id and pub.external_id and hit_id != pub.external_id:
+        raise Refused("this page does not belong to that HIT")
+    worker, _ = Worker.objects.get_or_create(backend="mturk", external_id=worker_id)
+    if worker.blocked:
+        raise Refused("this worker account may not take tasks")
+    existing = CrowdAssignment.objects.select_related("assignment").filter(publication=pub,
+                                                                           external_id=assignment_id).first()
+    if existing is not None:
+        if existing.assignment.worker_id != worker.pk:
+            raise Refused("this assignment belongs to another worker")
+        _touch(worker)
+        return existing.assignment
+    policy = CrowdPolicy.for_project(pub.task.scene.project)
+    # a worker who returned the HIT and accepted it again gets a new AssignmentId: the old one is void
+    Assignment.objects.filter(task=pub.task, worker=worker, crowd__publication=pub,
+                              status__in=[Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS]) \
+        .update(status=Assignment.Status.EXPIRED)
+    _check_worker(worker, pub, policy)
+    assignment = Assignment.objects.create(task=pub.task, worker=worker)
+    CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=assignment_id,
+                                   submit_to=submit_origin, remote_status="Accepted")
+    _touch(worker)
+    return assignment
