@@ -1,0 +1,12 @@
+"""One-click annotation: click one point of an object, get its 3D box (SAnE's headline tool).
+
+``build_context`` once per frame (segmentation, ground model, foreground index), then
+``one_click(context, click_xyz, params)`` per click. ``fit_box_to_points`` and
+``estimate_height`` serve the UI's "re-fit" and "estimate height" on a box the user moved.
+"""
+
+from sane.oneclick.click import NO_OBJECT, OneClickResult, one_click  # noqa: F401
+from sane.oneclick.context import FrameContext, RangeImage, build_context  # noqa: F401
+from sane.oneclick.fit import estimate_height, fit_box_to_points, guess_class  # noqa: F401
+from sane.oneclick.lshape import RectFit, fit_rectangle  # noqa: F401
+from sane.oneclick.params import SIZE_PRIORS, OneClickParams, SizePrior  # noqa: F401

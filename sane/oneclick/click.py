@@ -1,0 +1,332 @@
+"""``one_click``: from one clicked point to a 3D box, in milliseconds, on a prepared FrameContext.
+
+Steps: check the click; seed with the foreground near it; grow every seed group and keep the one
+that is large and near (a lone point seen through a window does not win over the car body); when
+that group is tiny, snap to the group whose face crosses the click's line of sight; split a
+cluster larger than any plausible object by cutting it with a smaller radius (two parked cars, a
+car against a hedge), and a group of people by their heads; fit the box (see ``fit``); add the
+pieces lying where the fitted object may hide (a sparse far car falls apart) and fit again. Every
+bad click ends in ``ok=False`` with a reason, never in an exception or a garbage box.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from sane.oneclick.context import FrameContext
+from sane.oneclick.fit import fit_cluster, guess_class, thin_bev, top_band_span
+from sane.oneclick.grow import dbscan_components, grow_components, growth_radius, split_components
+from sane.oneclick.lshape import fit_rectangle, rectangle_at
+from sane.oneclick.params import SIZE_PRIORS, OneClickParams
+from sane.segmentation.base import CYCLIST, PEDESTRIAN, VEHICLE
+
+NO_OBJECT = "no object here"
+FRAME_MARGIN = 2.0  # metres beyond the frame's points a click is still "in" the frame
+SHAPE_POINTS = 200  # points the quick size check of a cluster looks at
+MAX_CLUSTER_VOXELS = 4000  # a near truck shows ~2500 voxels; past this the growing walks a wall
+
+
+@dataclass
+class OneClickResult:
+    ok: bool
+    reason: str  # "" when ok
+    box: np.ndarray | None  # (7,) [x, y, z, l, w, h, yaw]
+    class_name: str | None  # a KITTI class name, or None
+    indices: np.ndarray  # (K,) the cluster's points, indices into the frame's points
+    diagnostics: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (the platform returns it to the browser)."""
+        return {
+            "ok": self.ok,
+            "reason": self.reason,
+            "box": None if self.box is None else [float(v) for v in self.box],
+            "class_name": self.class_name,
+            "indices": [int(i) for i in self.indices],
+            "diagnostics": self.diagnostics,
+        }
+
+
+def _fail(reason: str, t0: float, **diag) -> OneClickResult:
+    diag["ms"] = (time.perf_counter() - t0) * 1000.0
+    return OneClickResult(False, reason, None, None, np.zeros(0, dtype=np.int64), diag)
+
+
+def _parse_click(click) -> np.ndarray | None:
+    try:
+        c = np.asarray(click, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    if c.size < 3:
+        return None
+    c = c[:3]
+    return c if np.all(np.isfinite(c)) else None
+
+
+def _segmenter_class(ctx: FrameContext, fg_points: np.ndarray) -> str | None:
+    """Majority class of the cluster when the segmenter labels classes (learned segmenters)."""
+    ids = ctx.segmentation.class_ids[ctx.fg_index[fg_points]]
+    ids = ids[ids > 0]
+    if ids.size < max(3, 0.3 * fg_points.size):
+        return None
+    top = int(np.bincount(ids.astype(np.int64)).argmax())
+    return {VEHICLE: "vehicle", PEDESTRIAN: "Pedestrian", CYCLIST: "Cyclist"}.get(top)
+
+
+def _pick(ctx: FrameContext, comps, click: np.ndarray, decay: float):
+    """The component that is large and near: size * exp(-distance / decay)."""
+    best, best_score = None, -1.0
+    for comp in comps:
+        n = ctx.vox_start[comp + 1] - ctx.vox_start[comp]
+        d = np.sqrt(((ctx.vox_centres[comp] - click) ** 2).sum(axis=1)).min()
+        score = float(n.sum()) * np.exp(-d / decay)
+        if score > best_score:
+            best, best_score = comp, score
+    return best
+
+
+def _n_points(ctx: FrameContext, voxels: np.ndarray) -> int:
+    return int((ctx.vox_start[voxels + 1] - ctx.vox_start[voxels]).sum())
+
+
+def _snap(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, radius, body):
+    """The best group reaching within ``snap_radius`` of the click in bird's-eye view."""
+    reach = np.hypot(prm.snap_radius, 2.0)  # the ball holds the bird's-eye disc up to 2 m up or down
+    near = np.asarray(ctx.tree.query_ball_point(ctx.to_grow(click), reach), dtype=np.int64)
+    if near.size == 0:
+        return None
+    d_xy = np.hypot(*(ctx.vox_centres[near, :2] - click[:2]).T)
+    near = near[d_xy <= prm.snap_radius]
+    if body is not None:
+        near = near[body[near]]
+    if near.size == 0:
+        return None
+    near = near[np.argsort(np.hypot(*(ctx.vox_centres[near, :2] - click[:2]).T))]
+    comps = grow_components(ctx.tree, ctx.grow_xyz, radius, near, allowed=body, click_xy=click,
+                            max_extent=prm.max_extent, max_size=MAX_CLUSTER_VOXELS)
+    # A lone point near an object's centre is seen through it or over it, so the object's visible
+    # face crosses the click's line of sight, in front of it: rank groups by size, discounted by
+    # how far beside that line (and behind the click) they lie.
+    sight = click[:2] / max(np.linalg.norm(click[:2]), 1e-6)
+    side = np.array([-sight[1], sight[0]])
+    best, best_score = None, -1.0
+    for comp in comps:
+        rel = ctx.vox_centres[comp, :2] - click[:2]
+        lat, depth = rel @ side, rel @ sight
+        gap = max(0.0, lat.min(), -lat.max())
+        behind = max(0.0, depth.min())
+        score = _n_points(ctx, comp) * np.exp(-gap / prm.seed_decay - behind / prm.snap_radius)
+        if score > best_score:
+            best, best_score = comp, score
+    return best
+
+
+def _shape(ctx: FrameContext, voxels: np.ndarray, prm: OneClickParams):
+    """(extent of the quick footprint, top above ground, class guess) of a voxel cluster."""
+    c = ctx.vox_centres[voxels]
+    hag = ctx.vox_hag[voxels]
+    body = c[hag >= prm.min_height_above_ground]
+    if body.shape[0] < 3:
+        body = c
+    # a size check only: the smallest rectangle, on a few evenly spread points, on a coarse grid
+    rect = fit_rectangle(thin_bev(body, SHAPE_POINTS)[:, :2], "area", 5.0)
+    rect = rectangle_at(body[:, :2], rect.theta)
+    top = float(hag.max())
+    span = top_band_span(c, hag, rect.axes[int(np.argmax(rect.extent))])
+    return rect, top, guess_class(rect.extent, top, span)
+
+
+def _too_big(extent, prior) -> bool:
+    return max(extent) > prior.max_length or min(extent) > prior.max_width
+
+
+def _oversize(rect, cls: str) -> bool:
+    return _too_big(rect.extent, SIZE_PRIORS[cls])
+
+
+def _merge_pieces(ctx: FrameContext, fg_pts: np.ndarray, fit, prm: OneClickParams):
+    """The cluster plus the foreground lying where the fitted object may hide (``fit.reach``):
+    the pieces of a sparse, far or dark object that the growing radius did not bridge. None when
+    there is nothing to add."""
+    theta, lo, hi = fit.reach
+    axes = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
+    centre = ((lo + hi) / 2.0) @ axes
+    half_diag = float(np.hypot(*(hi - lo))) / 2.0
+    z = ctx.fg_xyz[fg_pts, 2].mean()
+    near = np.asarray(ctx.tree.query_ball_point(ctx.to_grow([centre[0], centre[1], z]),
+                                                half_diag + 3.0), dtype=np.int64)
+    if near.size == 0:
+        return None
+    local = ctx.vox_centres[near, :2] @ axes.T
+    inside = np.all((local >= lo - MERGE_MARGIN) & (local <= hi + MERGE_MARGIN), axis=1)
+    hag = ctx.vox_hag[near]
+    inside &= (hag >= prm.grow_min_height) & (hag <= fit.top_above_ground + 0.3)
+    voxels = near[inside]
+    if voxels.size == 0:
+        return None
+    extra = ctx.voxel_points(voxels)
+    merged = np.union1d(fg_pts, extra)
+    # a stray point or two is no piece: it would only jolt the fit of a sparse cluster
+    return merged if merged.size - fg_pts.size >= max(MERGE_MIN_POINTS, 0.1 * fg_pts.size) else None
+
+
+MERGE_MARGIN = 0.15  # metres around the reach region a piece may stick out
+MERGE_MIN_POINTS = 3  # fewer new points than this (or than a tenth of the cluster) are no piece
+HEAD_MAX_SPAN = 0.6  # metres: a head-and-shoulders blob; a roof's scan line is longer
+
+
+def _split_people(ctx: FrameContext, voxels: np.ndarray, click: np.ndarray) -> np.ndarray:
+    """Keep the person whose head group is nearest the click, when the cluster's top band falls
+    into several compact blobs (heads) and nothing else."""
+    c = ctx.vox_centres[voxels]
+    hag = ctx.vox_hag[voxels]
+    top = hag.max()
+    band = np.flatnonzero(hag >= top - 0.45)
+    if band.size < 4:
+        return voxels
+    tree = cKDTree(c[band, :2])
+    pairs = tree.query_pairs(0.3, output_type="ndarray")
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(band.size, band.size))
+    n, lab = connected_components(g, directed=False)
+    sizes = np.bincount(lab, minlength=n)
+    heads = [k for k in range(n) if sizes[k] >= 3]
+    if len(heads) < 2:
+        return voxels
+    for k in heads:
+        xy = c[band[lab == k], :2]
+        if np.ptp(xy, axis=0).max() > HEAD_MAX_SPAN:
+            return voxels  # a long top (roof, bicycle rider's arms and bar): not people
+    centres = np.array([c[band[lab == k], :2].mean(axis=0) for k in heads])
+    spread = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    if spread[np.triu_indices(len(heads), 1)].min() < 0.45:  # two blobs of one head
+        return voxels
+    owner = np.argmin(((c[:, None, :2] - centres[None]) ** 2).sum(axis=2), axis=1)
+    mine = int(np.argmin(((centres - click[:2]) ** 2).sum(axis=1)))
+    return voxels[owner == mine]
+
+
+def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict):
+    """Voxel cluster of the click (region growing), or None."""
+    seeds = np.asarray(ctx.tree.query_ball_point(ctx.to_grow(click), prm.seed_radius), dtype=np.int64)
+    if seeds.size == 0:
+        return None
+    body = ctx.vox_hag >= prm.grow_min_height
+    if body[seeds].any():
+        seeds = seeds[body[seeds]]
+    else:  # a low object (or a click at its foot): let everything carry the growing
+        body = None
+    seeds = seeds[np.argsort(((ctx.vox_centres[seeds] - click) ** 2).sum(axis=1))]
+    radius = growth_radius(ctx.vox_range, prm.radius, prm.radius_per_metre, prm.max_radius)
+    comps = grow_components(ctx.tree, ctx.grow_xyz, radius, seeds, allowed=body, click_xy=click,
+                            max_extent=prm.max_extent, max_size=MAX_CLUSTER_VOXELS)
+    diag["seed_groups"] = len(comps)
+    cluster = _pick(ctx, comps, click, prm.seed_decay)
+    if _n_points(ctx, cluster) < prm.snap_min_points:
+        snapped = _snap(ctx, click, prm, radius, body)
+        if snapped is not None and _n_points(ctx, snapped) > _n_points(ctx, cluster):
+            cluster = snapped
+            diag["snapped"] = True
+    if not prm.split_oversize:
+        return cluster
+    rect, top, cls = _shape(ctx, cluster, prm)
+    # the radius the cluster was grown with, where the click is; each round cuts it again
+    r = float(growth_radius(np.hypot(*click[:2]), prm.radius, prm.radius_per_metre, prm.max_radius))
+    rounds = 0
+    while _oversize(rect, cls) and r * prm.split_factor >= prm.min_split_radius:
+        r *= prm.split_factor
+        rounds += 1
+        labels = split_components(ctx.grow_xyz[cluster], r)
+        comps = [cluster[labels == lab] for lab in np.unique(labels)]
+        in_reach = [c for c in comps if np.isin(c, seeds).any()] or comps
+        smaller = _pick(ctx, in_reach, click, prm.seed_decay)
+        if smaller.size < 3:
+            break
+        cluster = smaller
+        rect, top, cls = _shape(ctx, cluster, prm)
+    diag["split_rounds"] = rounds
+    # a group of people may look like a car by its footprint: their heads tell them apart
+    person_sized = top <= 2.3 and max(rect.extent) <= 3.0
+    if prm.split_people and cls in ("Pedestrian", "Cyclist", "Car") and person_sized:
+        before = cluster.size
+        cluster = _split_people(ctx, cluster, click)
+        diag["people_split"] = bool(cluster.size < before)
+    return cluster
+
+
+def _dbscan(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict):
+    """Foreground point indices (into fg_xyz) of the click's local DBSCAN cluster, or None."""
+    vox = np.asarray(ctx.tree.query_ball_point(ctx.to_grow(click), prm.max_extent), dtype=np.int64)
+    pts = ctx.voxel_points(vox)
+    if pts.size == 0:
+        return None
+    xyz = ctx.fg_xyz[pts]
+    labels = dbscan_components(xyz[:, :2], prm.dbscan_eps, prm.dbscan_min_samples)
+    d = np.sqrt(((xyz - click) ** 2).sum(axis=1))
+    near = (d <= prm.seed_radius) & (labels >= 0)
+    if not near.any():
+        return None
+    best, best_score = None, -1.0
+    for lab in np.unique(labels[near]):
+        members = labels == lab
+        score = members.sum() * np.exp(-d[members].min() / prm.seed_decay)
+        if score > best_score:
+            best, best_score = lab, score
+    diag["dbscan_clusters"] = int(labels.max() + 1)
+    return pts[labels == best]
+
+
+def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = None) -> OneClickResult:
+    """Box of the object under ``click_xyz`` ((3,) LiDAR frame), or ok=False with the reason."""
+    t0 = time.perf_counter()
+    prm = params or OneClickParams()
+    ctx = context
+    click = _parse_click(click_xyz)
+    if click is None:
+        return _fail("invalid click: expected three finite coordinates", t0)
+    lo, hi = ctx.bounds
+    if np.any(click[:2] < lo[:2] - FRAME_MARGIN) or np.any(click[:2] > hi[:2] + FRAME_MARGIN) \
+            or click[2] < lo[2] - FRAME_MARGIN or click[2] > hi[2] + FRAME_MARGIN:
+        return _fail("the click is outside the frame", t0)
+    if ctx.tree is None:
+        return _fail(f"{NO_OBJECT}: the frame has no foreground points", t0)
+    diag: dict = {"mode": prm.mode, "segmenter": ctx.segmenter}
+    if prm.mode == "dbscan":
+        fg_pts = _dbscan(ctx, click, prm, diag)
+    else:
+        voxels = _grow(ctx, click, prm, diag)
+        fg_pts = None if voxels is None else ctx.voxel_points(voxels)
+    if fg_pts is None or fg_pts.size == 0:
+        above = float(ctx.ground.height_above(click[None])[0])
+        where = "the click is on the ground" if above < 0.3 else "no foreground points near the click"
+        return _fail(f"{NO_OBJECT}: {where}", t0, **diag)
+    if fg_pts.size < prm.min_points:
+        return _fail(f"{NO_OBJECT}: only {fg_pts.size} points near the click "
+                     f"(at least {prm.min_points} needed)", t0, **diag)
+    cls = _segmenter_class(ctx, fg_pts)
+    diag["class_source"] = "segmenter" if cls else "size"
+    xyz = ctx.fg_xyz[fg_pts]
+    # a segmenter's "vehicle" leaves the size to tell Car, Van or Truck
+    fit = fit_cluster(xyz, ctx.ground, prm, class_name=cls, visibility=ctx.range_image)
+    if prm.merge_pieces and prm.mode == "grow" and fit.reach is not None:
+        merged = _merge_pieces(ctx, fg_pts, fit, prm)
+        if merged is not None:
+            refit = fit_cluster(ctx.fg_xyz[merged], ctx.ground, prm, class_name=cls,
+                                visibility=ctx.range_image)
+            prior = SIZE_PRIORS.get(refit.class_name)
+            if prior is None or not _too_big(refit.diagnostics["observed_extent"], prior):
+                diag["merged_points"] = int(merged.size - fg_pts.size)
+                fg_pts, fit = merged, refit
+    diag.update(fit.diagnostics)
+    diag["cluster_points"] = int(fg_pts.size)
+    diag["ms"] = (time.perf_counter() - t0) * 1000.0
+    box = fit.box
+    if not np.all(np.isfinite(box)):
+        return _fail(f"{NO_OBJECT}: the cluster gives no valid box", t0, **diag)
+    indices = np.sort(ctx.fg_index[fg_pts])
+    return OneClickResult(True, "", box, fit.class_name, indices, diag)

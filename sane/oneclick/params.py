@@ -1,0 +1,149 @@
+"""One-click settings (one small dataclass the platform exposes to users) and class size priors.
+
+Every default is a physical quantity, not a value fitted to a frame: the growing radius follows
+the scanner's beam spacing, the extents follow the largest road users, the priors are typical
+KITTI object sizes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from sane.errors import InputError
+
+
+@dataclass
+class OneClickParams:
+    """Parameters of ``one_click``; every field has a documented default."""
+
+    # --- region growing -------------------------------------------------------------------------
+    radius: float = 0.45
+    """Growing radius (m) near the sensor: SAnE's neighbour distance; gaps between parked cars and
+    between a car and a wall are usually wider."""
+    radius_per_metre: float = 0.02
+    """The radius is max(radius, radius_per_metre * range): a 64-beam scanner's rings are ~0.4 deg
+    apart, so a far car's scan lines lie 0.007 m per metre of range apart (0.35 m at 50 m, more
+    where a ring misses) and a fixed radius breaks sparse far cars into pieces."""
+    max_radius: float = 0.9
+    """Upper bound of the range-dependent radius (m)."""
+    max_extent: float = 9.0
+    """Largest bird's-eye distance (m) from the click a cluster may reach (half a long truck)."""
+    min_points: int = 5
+    """Fewest points a cluster needs to be an object; fewer is "no object here"."""
+    seed_radius: float = 1.0
+    """Foreground points within this distance (m) of the click seed the growing."""
+    seed_decay: float = 0.5
+    """Seed groups are ranked by size * exp(-distance / seed_decay): a lone point seen through a
+    window loses to the car body 0.6 m away, a person next to the clicked one loses to it."""
+    grow_z_scale: float = 1.0
+    """Heights are multiplied by this in the growing space (a frame-context setting): below 1 it
+    bridges the vertical gaps between scan rings more readily than horizontal gaps."""
+    grow_min_height: float = 0.3
+    """Only foreground higher than this (m) above the ground carries the growing: kerbs, grass
+    and road bumps are what most often glue an object to its surroundings."""
+    snap_radius: float = 2.5
+    """When the seed group holds fewer than ``snap_min_points`` points (the click hit a lone point
+    seen through a window, or a fragment of a sparse far car), the groups coming this close (m,
+    bird's-eye) to the click compete, ranked by size and by how well they cross the click's line
+    of sight in front of it (the face the click was seen through): half a car's length."""
+    snap_min_points: int = 10
+    """Seed groups smaller than this trigger the snap search."""
+    voxel: float = 0.12
+    """Voxel (m) of the growing graph: near cars hold thousands of points, their voxels a few
+    hundred, with no effect on which points connect at a 0.45 m radius."""
+    mode: str = "grow"
+    """``grow`` (region growing by radius search) or ``dbscan`` (local DBSCAN, for comparison)."""
+    dbscan_eps: float = 0.45
+    """DBSCAN neighbourhood (m) in bird's-eye view, as SAnE/Latte."""
+    dbscan_min_samples: int = 10
+    """DBSCAN core-point threshold; Latte's 30 loses sparse far objects altogether."""
+
+    # --- splitting merged clusters ----------------------------------------------------------------
+    split_oversize: bool = True
+    """Cut a cluster larger than any plausible object of its kind with a smaller radius."""
+    split_factor: float = 0.7
+    """Radius multiplier of each splitting round."""
+    min_split_radius: float = 0.15
+    """Smallest radius splitting tries (m)."""
+    merge_pieces: bool = True
+    """Add the foreground lying where the fitted object may hide (behind its seen faces, up to its
+    class size, where the scanner did not see through) and fit again: sparse far cars and dark
+    cars fall into pieces the growing radius does not bridge."""
+    split_people: bool = True
+    """Split a person-sized cluster whose top (heads) falls into several separate groups."""
+
+    # --- box fitting ----------------------------------------------------------------------------
+    criterion: str = "closeness+area"
+    """L-shape criterion: ``closeness``, ``variance`` or ``area`` (Zhang et al. 2017), or a sum of
+    them joined by ``+``, each scaled to [0, 1] over the candidate angles. Closeness alone follows
+    a rounded bumper on end-on cars, area alone is pulled by a few stray points; the sum is not."""
+    angle_step_deg: float = 2.0
+    """Coarse heading search step; the best angle is then refined eight times finer."""
+    fit_max_points: int = 400
+    """The heading search scores at most this many points (thinned evenly on a bird's-eye grid);
+    the box's sides then come from every point."""
+    use_size_priors: bool = True
+    """Extend a box whose far side was not seen to its class's typical size, keeping the seen side
+    fixed; the line-of-sight test stops the extension where the scanner saw through."""
+    min_height_above_ground: float = 0.3
+    """Points lower than this (m) above the ground are left out of the footprint fit: wheels,
+    kerbs and ground spill blur the outline."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("grow", "dbscan"):
+            raise InputError(f"mode must be 'grow' or 'dbscan', got {self.mode!r}")
+        if not self.criterion or any(c not in ("closeness", "variance", "area")
+                                     for c in self.criterion.split("+")):
+            raise InputError("criterion must be closeness, variance, area or a sum of them "
+                             f"joined by '+', got {self.criterion!r}")
+        for name in ("radius", "max_extent", "seed_radius", "voxel", "dbscan_eps", "angle_step_deg",
+                     "grow_z_scale", "split_factor"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"{name} must be positive")
+        if self.min_points < 1:
+            raise InputError("min_points must be at least 1")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict | None) -> "OneClickParams":
+        """Build from user settings; unknown keys are refused, so a typo is not silently ignored."""
+        data = dict(data or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InputError(f"unknown one-click parameters: {unknown}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class SizePrior:
+    """Typical size of a class (m), the smallest box it gets and the largest object it can be.
+
+    A partly seen object grows toward (length, width) where the scanner could not see; a box still
+    below (min_length, min_width) then grows evenly on both sides, because reference boxes of
+    people and bicycles are looser than the surface a scanner sees of them.
+    """
+
+    length: float
+    width: float
+    height: float
+    max_length: float
+    max_width: float
+    min_length: float = 0.0
+    min_width: float = 0.0
+    length_std: float = 0.25  # relative (log) spread of the size within the class
+    width_std: float = 0.12
+    height_std: float = 0.12
+
+
+# Means close to KITTI's training statistics; the maxima bound what one object can be, the minima
+# are the smallest usual members of the class (a city car, a child).
+SIZE_PRIORS: dict[str, SizePrior] = {
+    "Car": SizePrior(3.9, 1.62, 1.53, 5.6, 2.1, 3.2, 1.45, 0.15, 0.15, 0.10),
+    "Van": SizePrior(5.1, 1.90, 2.2, 6.6, 2.4, 4.2, 1.7, 0.12, 0.15, 0.14),
+    "Truck": SizePrior(10.1, 2.6, 3.3, 17.0, 3.2, 5.5, 2.1, 0.35, 0.10, 0.14),
+    "Pedestrian": SizePrior(0.84, 0.66, 1.76, 1.3, 1.1, 0.84, 0.66, 0.25, 0.2, 0.1),
+    "Cyclist": SizePrior(1.76, 0.60, 1.74, 2.3, 1.1, 1.6, 0.6, 0.15, 0.2, 0.1),
+}
