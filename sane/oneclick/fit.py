@@ -1,6 +1,8 @@
 """From a cluster of points to a 3D box: footprint, heading, class size prior, height.
 
-The footprint comes from the L-shape fit. A scanner sees one or two sides of an object, so the
+The footprint comes from the L-shape fit, its heading scored on the object's outline (the
+first return per azimuth in the band of its side panels) and a vehicle's bounds taken below its
+mirrors. A scanner sees one or two sides of an object, so the
 fitted rectangle is often too short or too narrow. Each side the rectangle has to grow to reach the
 class's typical size is checked along the scanner's lines of sight: the box may grow into space
 the scanner could not see (behind the object itself, or behind something nearer), and stops where
@@ -49,6 +51,13 @@ CLASS_BIAS = {"Car": 0.0, "Van": 1.0, "Truck": 2.0}
 PRINCIPAL_AXIS_CLASSES = ("Cyclist",)
 TOP_GAP = 0.3  # metres: an empty height band this tall separates the body from what is above
 TOP_GAP_PER_METRE = 0.0105  # ... wider far away, where scan lines lie 0.007 m per metre apart
+OUTLINE_BAND = 0.6  # share of the object's height below which its outline is taken (panels)
+OUTLINE_AZ_DEG = 0.4  # azimuth bin (deg) of the outline: a few of the scanner's columns
+OUTLINE_MIN_POINTS = 15  # fewer outline points: the heading comes from all points (sparse far car)
+OUTLINE_CRITERION = "variance"  # thin edges: the outline is one scan surface, not a cloud
+MIRROR_BAND = 0.6  # share of a vehicle's height below which its footprint is taken (no mirrors)
+MIRROR_MIN = 20  # points that band needs to set the footprint
+MIRROR_KEEP = 0.7  # ... and the share of each axis's full extent it must show
 SIGHT_HEIGHTS = (0.5, 0.8)  # metres above the ground where the line-of-sight test looks: the
 # lower body of a car, a person's legs; beams that pass there hit the road behind, not the sky
 
@@ -265,6 +274,43 @@ def _below_top_gap(hag: np.ndarray, range_m: float) -> np.ndarray:
     return np.ones(hag.shape, dtype=bool)
 
 
+def outline_mask(xyz: np.ndarray, ground: GroundModel) -> np.ndarray | None:
+    """Mask of the object's outline: in the band of its side panels (below the windows and the
+    mirrors), the point the scanner met first along each azimuth. Roof and bonnet points lie
+    inside the footprint and scan rings cross them at a slant: scoring them pulls the heading of
+    a dense near car by several degrees. None when the band holds too few points."""
+    hag = ground.height_above(xyz)
+    band = np.flatnonzero(hag <= OUTLINE_BAND * hag.max())
+    if band.size < 3:
+        return None
+    p = xyz[band]
+    az = np.arctan2(p[:, 1], p[:, 0])
+    r = np.hypot(p[:, 0], p[:, 1])
+    b = np.floor(az / np.deg2rad(OUTLINE_AZ_DEG)).astype(np.int64)
+    o = np.lexsort((r, b))
+    first = np.r_[True, b[o][1:] != b[o][:-1]]
+    mask = np.zeros(xyz.shape[0], dtype=bool)
+    mask[band[o[first]]] = True
+    return mask
+
+
+def body_bounds(body: np.ndarray, ground: GroundModel, theta: float, score: float,
+                top: float) -> RectFit:
+    """Rectangle of a vehicle's footprint from its body below the mirrors: KITTI boxes (and any
+    sensible box) leave the side mirrors out, which stick out 0.15-0.25 m on each side at about
+    two thirds of the car's height. An axis keeps the bounds of every point when the low band
+    does not show most of the extent (a sparse far car whose low rings were missed)."""
+    full = rectangle_at(body[:, :2], theta, score)
+    low = body[ground.height_above(body) <= MIRROR_BAND * top]
+    if low.shape[0] < MIRROR_MIN:
+        return full
+    band = rectangle_at(low[:, :2], theta, score)
+    ok = band.extent >= MIRROR_KEEP * full.extent
+    lo = np.where(ok, band.lo, full.lo)
+    hi = np.where(ok, band.hi, full.hi)
+    return RectFit(full.theta, lo, hi, score)
+
+
 def thin_bev(xyz: np.ndarray, n: int) -> np.ndarray:
     """At most about ``n`` points spread evenly in bird's-eye view: one per grid cell, the cell
     doubling from 5 cm until few enough remain. Deterministic, and the outline survives (a random
@@ -308,9 +354,16 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
     if body.shape[0] < 3:
         body = xyz
     sample = thin_bev(body, params.fit_max_points)[:, :2]
-    rect = fit_rectangle(sample, params.criterion, params.angle_step_deg)
-    rect = rectangle_at(body[:, :2], rect.theta, rect.score)  # bounds from every point
+    outline = outline_mask(body, ground)
+    if outline is not None and np.count_nonzero(outline) >= OUTLINE_MIN_POINTS:
+        edge = thin_bev(body[outline], params.fit_max_points)[:, :2]
+        both = np.vstack([sample, edge])
+        mask = np.r_[np.zeros(sample.shape[0], bool), np.ones(edge.shape[0], bool)]
+        rect = fit_rectangle(both, OUTLINE_CRITERION, params.angle_step_deg, edge_mask=mask)
+    else:
+        rect = fit_rectangle(sample, params.criterion, params.angle_step_deg)
     keep = _below_top_gap(hag, float(np.hypot(*xyz[:, :2].mean(axis=0))))
+    rect = rectangle_at(body[:, :2], rect.theta, rect.score)  # bounds from every point
     top_z = float(xyz[keep, 2].max())
     obj_height = max(float(hag[keep].max()), 0.3)
     major = int(np.argmax(rect.extent))
@@ -330,6 +383,8 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
         candidates = [(c, SIZE_PRIORS[c]) for c in ("Car", "Van", "Truck")]
     else:
         candidates = [(class_name, SIZE_PRIORS[class_name])] if class_name in SIZE_PRIORS else []
+    if class_name in VEHICLE_CLASSES:
+        rect = body_bounds(body, ground, rect.theta, rect.score, obj_height)
     if class_name in PRINCIPAL_AXIS_CLASSES and body.shape[0] >= 3:
         rect = rectangle_at(body[:, :2], principal_angle(body[:, :2]))
     diag = {"theta": rect.theta, "observed_extent": rect.extent.tolist(), "top_above_ground": obj_height,

@@ -296,3 +296,70 @@ def test_estimate_height_from_ground_and_top():
         estimate_height(pts, box, ground="road")
     with pytest.raises(InputError):
         estimate_height(pts, box[:5])
+
+
+# --- outline heading and mirror-free footprint ---------------------------------------------------
+
+
+def _car_shell(yaw_deg=0.0, centre=(12.0, 4.0), size=(4.2, 1.8, 1.5), mirrors=True, slant_deg=12.0):
+    """Points of a car seen from the sensor at the origin: its near side and rear panels (low
+    band), a roof crossed by scan lines at a slant, and two side mirrors sticking out 0.22 m."""
+    rng = np.random.default_rng(3)
+    L, W, H = size
+    parts = []
+    # near long side (y = -W/2 in the car frame faces the sensor) and rear (x = -L/2)
+    x = rng.uniform(-L / 2, L / 2, 300)
+    parts.append(np.c_[x, np.full(300, -W / 2), rng.uniform(0.35, 0.8, 300)])
+    y = rng.uniform(-W / 2, W / 2, 120)
+    parts.append(np.c_[np.full(120, -L / 2), y, rng.uniform(0.35, 0.8, 120)])
+    # roof: short scan lines across the roof at a slant to the car's axes
+    t = np.deg2rad(slant_deg)
+    for k in range(8):
+        u = np.linspace(-0.7, 0.7, 30)
+        rx = -1.0 + 0.28 * k + u * np.sin(t)
+        ry = u * np.cos(t)
+        parts.append(np.c_[rx, ry, np.full(30, H)])
+    if mirrors:
+        for side in (-1, 1):
+            parts.append(np.c_[rng.uniform(0.8, 1.0, 15), np.full(15, side * (W / 2 + 0.22)),
+                               rng.uniform(0.95, 1.05, 15)])
+    p = np.vstack(parts)
+    a = np.deg2rad(yaw_deg)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    xy = p[:, :2] @ rot.T + np.asarray(centre)
+    return np.c_[xy, p[:, 2]]
+
+
+def test_outline_is_the_near_panels_not_the_roof():
+    from sane.oneclick.fit import outline_mask
+
+    pts = _car_shell(mirrors=False)
+    ground = GroundModel.flat(0.0)
+    mask = outline_mask(pts, ground)
+    assert mask is not None and 15 <= mask.sum() < pts.shape[0] / 2
+    assert np.all(pts[mask, 2] <= 0.9)  # no roof point
+    assert outline_mask(pts[:2], ground) is None
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 17.0, -35.0])
+def test_heading_of_a_near_car_ignores_slanted_roof_lines(yaw_deg):
+    from sane.oneclick.fit import fit_cluster
+
+    pts = _car_shell(yaw_deg=yaw_deg, mirrors=False)
+    fit = fit_cluster(pts, GroundModel.flat(0.0), OneClickParams(), class_name="Car")
+    err = np.rad2deg(abs(np.mod(fit.box[6] - np.deg2rad(yaw_deg) + np.pi / 4, np.pi / 2) - np.pi / 4))
+    assert err < 2.0
+
+
+def test_vehicle_footprint_leaves_the_mirrors_out():
+    from sane.oneclick.fit import body_bounds, fit_cluster
+
+    ground = GroundModel.flat(0.0)
+    pts = _car_shell(mirrors=True)
+    fit = fit_cluster(pts, ground, OneClickParams(), class_name="Car")
+    assert abs(fit.box[4] - 1.8) < 0.1  # the mirrors would make it 2.24
+    assert abs(np.rad2deg(fit.box[6])) < 2.0
+    # a band with too little of the body keeps the bounds of every point
+    few = np.vstack([pts[pts[:, 2] > 0.9], pts[pts[:, 2] <= 0.9][:5]])
+    rect = body_bounds(few, ground, 0.0, 0.0, 1.5)
+    assert rect.extent[1] > 2.1
