@@ -28,6 +28,7 @@ BEAT_SCHEDULE = {
     "workers-sync-publications": {"task": "workers.sync_publications", "schedule": 300.0},
     "workers-apply-approval-policy": {"task": "workers.apply_approval_policy", "schedule": 600.0},
     "workers-retry-payments": {"task": "workers.retry_payments", "schedule": 900.0},
+    "tasks-qa-sweep": {"task": "tasks.qa_sweep", "schedule": 600.0},
 }
 
 app = Celery("sane_platform", task_cls=SaneTask)

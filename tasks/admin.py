@@ -178,3 +178,6 @@ class BoxAdmin(ReadOnlyAdmin):
 class AnnotationEventAdmin(ReadOnlyAdmin):
     list_display = ("assignment", "kind", "frame", "box", "at")
     list_filter = ("kind",)
+
+
+from tasks import admin_qa  # noqa: E402,F401  (QA reports, consensus boxes, label export)

@@ -48,3 +48,6 @@ def start_precompute(scene):
     header = [precompute_frame.si(fid, version) for fid in frame_ids]
     body = precompute_tracks.s(scene.pk, version)
     return chord(header)(body.on_error(precompute_failed.s(scene_id=scene.pk)))
+
+
+from tasks.qa_jobs import qa_sweep, run_task_qa_job  # noqa: E402,F401  (registers the QA jobs)

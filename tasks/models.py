@@ -7,6 +7,7 @@ Boxes everywhere use the engine's layout [x, y, z, l, w, h, yaw] in the frame's 
 from __future__ import annotations
 
 import secrets
+import uuid
 
 import numpy as np
 from django.conf import settings
@@ -228,6 +229,9 @@ class Assignment(models.Model):
     started_at = models.DateTimeField(null=True, blank=True)
     submitted_at = models.DateTimeField(null=True, blank=True)
     active_seconds = models.FloatField(default=0.0)
+    # what the annotation tool records (submit requires every frame of the range visited)
+    visited_frames = models.JSONField(default=list, blank=True, help_text="frame indices the annotator opened")
+    last_frame = models.PositiveIntegerField(null=True, blank=True, help_text="where the annotator left off")
     # QA results (filled by the QA job)
     agreement_iou = models.FloatField(null=True, blank=True, help_text="mean IoU with the consensus")
     gold_iou = models.FloatField(null=True, blank=True, help_text="mean IoU against gold frames")
@@ -248,6 +252,8 @@ class Box(BoxGeometry):
 
     assignment = models.ForeignKey(Assignment, on_delete=models.CASCADE, related_name="boxes")
     frame = models.ForeignKey(Frame, on_delete=models.CASCADE, related_name="boxes")
+    uid = models.UUIDField(default=uuid.uuid4, editable=False,
+                           help_text="made by the browser, so a retried create never makes a second box")
     track_id = models.IntegerField()
     class_name = models.CharField(max_length=50)
     source = models.CharField(max_length=20, choices=Source.choices)
@@ -261,7 +267,8 @@ class Box(BoxGeometry):
         ordering = ["assignment", "frame", "track_id"]
         constraints = [
             models.UniqueConstraint(fields=["assignment", "frame", "track_id"], condition=models.Q(deleted=False),
-                                    name="one_live_box_per_track_and_frame")
+                                    name="one_live_box_per_track_and_frame"),
+            models.UniqueConstraint(fields=["assignment", "uid"], name="box_uid_once_per_assignment"),
         ]
 
 
@@ -275,10 +282,33 @@ class AnnotationEvent(models.Model):
     data = models.JSONField(default=dict, blank=True)
     client_time = models.DateTimeField(null=True, blank=True)
     at = models.DateTimeField(auto_now_add=True)
+    uid = models.CharField(max_length=64, blank=True, default="",
+                           help_text="the browser's id of the event, so a resent batch is stored once")
 
     class Meta:
         ordering = ["assignment", "at"]
         indexes = [models.Index(fields=["assignment", "kind"])]
+        constraints = [models.UniqueConstraint(fields=["assignment", "uid"], condition=~models.Q(uid=""),
+                                               name="event_uid_once_per_assignment")]
+
+
+class ToolSettings(models.Model):
+    """An annotator's tool settings (one-click radius, tracker, point size...), kept across assignments.
+
+    Owned by the crowd worker, else by the staff user, else by the assignment itself.
+    """
+
+    worker = models.OneToOneField("workers.Worker", on_delete=models.CASCADE, null=True, blank=True,
+                                  related_name="tool_settings")
+    user = models.OneToOneField(settings.AUTH_USER_MODEL, on_delete=models.CASCADE, null=True, blank=True,
+                                related_name="tool_settings")
+    assignment = models.OneToOneField(Assignment, on_delete=models.CASCADE, null=True, blank=True,
+                                      related_name="tool_settings")
+    data = models.JSONField(default=dict, blank=True)
+    updated_at = models.DateTimeField(auto_now=True)
+
+    class Meta:
+        verbose_name_plural = "tool settings"
 
 
 class QAReport(models.Model):

@@ -1,0 +1,86 @@
+// Every action of the tool with its keys: the one table both the key handler and the help overlay use,
+// so the help can never miss a key.
+
+export const HOTKEYS = [
+  { group: "Create", keys: ["C"], action: "modeOneClick", text: "One-click mode: click a point of an object to get its box (or hold C and click)" },
+  { group: "Create", keys: ["B"], action: "modeDraw", text: "Draw mode: drag a rectangle in the bird's-eye view" },
+  { group: "Create", keys: ["V"], action: "modeSelect", text: "Select mode: click a box to select it, drag it in any 2D view" },
+  { group: "Create", keys: ["Enter"], action: "acceptProposal", text: "Accept the highlighted proposal (grey box)" },
+  { group: "Create", keys: ["Shift+P"], action: "acceptAllProposals", text: "Accept all proposals shown (those that overlap no box)" },
+  { group: "Select", keys: ["Tab", "Shift+Tab"], action: "selectNext", text: "Select the next / previous box" },
+  { group: "Select", keys: ["Esc"], action: "escape", text: "Deselect, leave a mode, close a panel" },
+  { group: "Select", keys: ["Z"], action: "focus", text: "Zoom the views onto the selected box" },
+  { group: "Edit", keys: ["W", "S"], action: "move", text: "Move forward / back along the heading (5 cm)" },
+  { group: "Edit", keys: ["A", "D"], action: "move", text: "Move left / right (5 cm)" },
+  { group: "Edit", keys: ["R", "F"], action: "move", text: "Move up / down (5 cm)" },
+  { group: "Edit", keys: ["Q", "E"], action: "rotate", text: "Rotate left / right (1°)" },
+  { group: "Edit", keys: ["Shift+W", "Shift+S"], action: "resize", text: "Longer / shorter" },
+  { group: "Edit", keys: ["Shift+D", "Shift+A"], action: "resize", text: "Wider / narrower" },
+  { group: "Edit", keys: ["Shift+R", "Shift+F"], action: "resize", text: "Taller / lower" },
+  { group: "Edit", keys: ["G"], action: "refit", text: "Re-fit the box to the points it holds" },
+  { group: "Edit", keys: ["H"], action: "height", text: "Estimate the height (bottom on the ground)" },
+  { group: "Edit", keys: ["1 … 8"], action: "setClass", text: "Set the class (numbers shown in the sidebar)" },
+  { group: "Edit", keys: ["I"], action: "editTrack", text: "Edit the track id" },
+  { group: "Edit", keys: ["L"], action: "lock", text: "Lock / unlock (a locked box is final: nothing moves it)" },
+  { group: "Edit", keys: ["Delete", "X"], action: "delete", text: "Delete the box" },
+  { group: "Frames", keys: ["→", "N"], action: "nextFrame", text: "Next frame: every box is carried forward by the tracker" },
+  { group: "Frames", keys: ["←"], action: "prevFrame", text: "Previous frame" },
+  { group: "Frames", keys: ["T"], action: "retrack", text: "Carry the previous frame's boxes here again (locked boxes stay)" },
+  { group: "History", keys: ["Ctrl+Z"], action: "undo", text: "Undo" },
+  { group: "History", keys: ["Ctrl+Shift+Z", "Ctrl+Y"], action: "redo", text: "Redo" },
+  { group: "View", keys: ["M"], action: "colorMode", text: "Colour points by height / intensity" },
+  { group: "View", keys: ["+", "−"], action: "pointSize", text: "Bigger / smaller points" },
+  { group: "View", keys: ["P"], action: "toggleProposals", text: "Show / hide proposals" },
+  { group: "View", keys: ["O"], action: "settings", text: "Settings (one-click radius, tracker, point size)" },
+  { group: "View", keys: ["?"], action: "help", text: "This help" },
+  { group: "Finish", keys: ["Ctrl+Enter"], action: "submit", text: "Submit (every frame must have been visited)" },
+];
+
+// key event -> [action, argument]
+export function actionFor(ev) {
+  const k = ev.key;
+  const ctrl = ev.ctrlKey || ev.metaKey;
+  const lower = k.length === 1 ? k.toLowerCase() : k;
+  if (ctrl) {
+    if (lower === "z") return ev.shiftKey ? ["redo"] : ["undo"];
+    if (lower === "y") return ["redo"];
+    if (k === "Enter") return ["submit"];
+    return null;
+  }
+  if (ev.altKey) return null;
+  if (k === "?") return ["help"];
+  if (k === "Escape") return ["escape"];
+  if (k === "Enter") return ["acceptProposal"];
+  if (k === "Tab") return ["selectNext", ev.shiftKey ? -1 : 1];
+  if (k === "ArrowRight") return ["nextFrame"];
+  if (k === "ArrowLeft") return ["prevFrame"];
+  if (k === "Delete" || k === "Backspace") return ["delete"];
+  if (k === "+" || k === "=") return ["pointSize", 1];
+  if (k === "-" || k === "_") return ["pointSize", -1];
+  if (/^[1-9]$/.test(k)) return ["setClass", Number(k) - 1];
+  const shift = ev.shiftKey;
+  const moves = { w: [1, 0, 0], s: [-1, 0, 0], a: [0, 1, 0], d: [0, -1, 0], r: [0, 0, 1], f: [0, 0, -1] };
+  if (lower in moves) {
+    if (shift) {
+      const grow = { w: [1, 0, 0], s: [-1, 0, 0], d: [0, 1, 0], a: [0, -1, 0], r: [0, 0, 1], f: [0, 0, -1] };
+      return ["resize", grow[lower]];
+    }
+    return ["move", moves[lower]];
+  }
+  if (lower === "q") return ["rotate", 1];
+  if (lower === "e") return ["rotate", -1];
+  if (lower === "p") return shift ? ["acceptAllProposals"] : ["toggleProposals"];
+  const simple = { c: "modeOneClick", b: "modeDraw", v: "modeSelect", z: "focus", g: "refit", h: "height",
+                   i: "editTrack", l: "lock", x: "delete", n: "nextFrame", t: "retrack", m: "colorMode", o: "settings" };
+  if (lower in simple) return [simple[lower]];
+  return null;
+}
+
+// A short line of the keys that matter right now, always on screen.
+export function hintLine(mode, hasSelection) {
+  const base = mode === "oneclick" ? "Click an object's points → box · Esc leave"
+    : mode === "draw" ? "Drag a rectangle in the bird's-eye view · Esc leave"
+      : "C one-click · B draw · click a box to select";
+  const edit = hasSelection ? " · W/A/S/D move · Q/E rotate · Shift+W/A/S/D size · G re-fit · L lock · Del delete" : "";
+  return `${base}${edit} · → next frame · Ctrl+Z undo · ? all keys`;
+}

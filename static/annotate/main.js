@@ -1,0 +1,35 @@
+// Entry point of the annotation page: reads the page's config, starts the tool, exposes a small
+// hook (window.saneTool) that tests and embedding pages use to wait for it and read its state.
+
+import { App } from "./app.js";
+
+const cfg = JSON.parse(document.getElementById("sane-config").textContent);
+const app = new App(cfg);
+
+window.saneTool = {
+  app,
+  ready: app.ready,
+  metrics: app.metrics,
+  project: (view, x, y, z) => app.viewer.project(view, x, y, z),
+  flush: () => app.sync.flush(),
+  state: () => ({
+    frame: app.frame,
+    mode: app.mode,
+    selected: app.selectedUid,
+    readOnly: app.readOnly,
+    pending: app.sync.pending(),
+    pendingEvents: app.sync.events.length,
+    syncFailures: app.sync.failures,
+    canUndo: app.history.canUndo(),
+    proposals: app.visibleProposals().map((p) => ({ id: p.id, box: p.box })),
+    highlightedProposal: app.hlProposal || null,
+    boxes: app.store.allLive().map((b) => ({ uid: b.uid, frame: b.frame, track_id: b.track_id, class_name: b.class_name,
+                                               source: b.source, locked: b.locked, version: b.version, box: b.box })),
+  }),
+};
+
+app.start().catch((err) => {
+  console.error(err);
+  const el = document.getElementById("save-status");
+  if (el) { el.textContent = `The tool could not start: ${err.message}`; el.className = "save-status bad"; }
+});

@@ -1,0 +1,115 @@
+// The boxes the tool holds (all frames of the assignment) and the undo/redo history of every edit.
+//
+// Every edit is a list of {uid, before, after} box states; undo writes the "before" states back
+// through the same path as any edit (so they are saved and versioned like everything else).
+
+export const STATE_KEYS = ["frame", "track_id", "class_name", "source", "locked", "deleted", "box"];
+
+export function stateOf(b) {
+  return { frame: b.frame, track_id: b.track_id, class_name: b.class_name, source: b.source,
+           locked: !!b.locked, deleted: !!b.deleted, box: b.box.slice() };
+}
+
+export function sameState(a, b) {
+  if (!a || !b) return false;
+  for (const k of STATE_KEYS) {
+    if (k === "box") {
+      for (let i = 0; i < 7; i++) if (Math.abs(a.box[i] - b.box[i]) > 1e-7) return false;
+    } else if (a[k] !== b[k]) return false;
+  }
+  return true;
+}
+
+export function newUid() {
+  if (crypto.randomUUID) return crypto.randomUUID();
+  const b = crypto.getRandomValues(new Uint8Array(16));
+  b[6] = (b[6] & 0x0f) | 0x40; b[8] = (b[8] & 0x3f) | 0x80;
+  const h = [...b].map((x) => x.toString(16).padStart(2, "0")).join("");
+  return `${h.slice(0, 8)}-${h.slice(8, 12)}-${h.slice(12, 16)}-${h.slice(16, 20)}-${h.slice(20)}`;
+}
+
+export class BoxStore {
+  constructor() {
+    this.boxes = new Map(); // uid -> {uid, version, ...state}
+    this.listeners = [];
+  }
+
+  onChange(fn) { this.listeners.push(fn); }
+  emit(uids) { for (const fn of this.listeners) fn(uids); }
+
+  load(list) {
+    for (const b of list) this.boxes.set(b.uid, { ...stateOf(b), uid: b.uid, version: b.version });
+  }
+
+  get(uid) { return this.boxes.get(uid); }
+
+  live(frame) {
+    const out = [];
+    for (const b of this.boxes.values()) if (!b.deleted && b.frame === frame) out.push(b);
+    out.sort((a, b) => a.track_id - b.track_id);
+    return out;
+  }
+
+  allLive() { return [...this.boxes.values()].filter((b) => !b.deleted); }
+
+  nextTrackId() {
+    let top = -1;
+    for (const b of this.boxes.values()) top = Math.max(top, b.track_id);
+    return top + 1;
+  }
+
+  byTrack(frame, trackId) {
+    for (const b of this.boxes.values()) if (!b.deleted && b.frame === frame && b.track_id === trackId) return b;
+    return null;
+  }
+
+  // Local change (the sync queue decides the versions); returns the stored record.
+  put(uid, state, version) {
+    const rec = { ...stateOf(state), uid, version };
+    this.boxes.set(uid, rec);
+    return rec;
+  }
+
+  remove(uid) { this.boxes.delete(uid); }
+}
+
+export class History {
+  constructor(limit = 500) {
+    this.done = [];
+    this.undone = [];
+    this.limit = limit;
+  }
+
+  // changes: [{uid, before (state or null when created), after}]; entries with the same mergeKey
+  // made within mergeMs of each other become one (a held key is one undo step).
+  push(label, changes, mergeKey = null, mergeMs = 900) {
+    const now = performance.now();
+    const top = this.done[this.done.length - 1];
+    if (mergeKey && top && top.mergeKey === mergeKey && now - top.at < mergeMs) {
+      for (const c of changes) {
+        const prev = top.changes.find((x) => x.uid === c.uid);
+        if (prev) prev.after = c.after; else top.changes.push(c);
+      }
+      top.at = now;
+    } else {
+      this.done.push({ label, changes, mergeKey, at: now });
+      if (this.done.length > this.limit) this.done.shift();
+    }
+    this.undone = [];
+  }
+
+  canUndo() { return this.done.length > 0; }
+  canRedo() { return this.undone.length > 0; }
+
+  popUndo() {
+    const e = this.done.pop();
+    if (e) this.undone.push(e);
+    return e;
+  }
+
+  popRedo() {
+    const e = this.undone.pop();
+    if (e) this.done.push(e);
+    return e;
+  }
+}

@@ -1,0 +1,447 @@
+// The four views over one three.js scene and one WebGL canvas: a 3D perspective view, the
+// bird's-eye view of the frame, and side and front views of the selected box (orthographic
+// cameras that cut a thin slab around the box, so only its points show). Renders on demand only.
+
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+
+import { fromBox, toBox } from "./geometry.js";
+
+export const CLASS_COLORS = {
+  Car: 0x4fb3ff, Van: 0x3fd68f, Truck: 0xf2cc60, Pedestrian: 0xff7b72, Person_sitting: 0xffa657,
+  Cyclist: 0xd2a8ff, Tram: 0x56d4dd, Misc: 0xa0a8b4,
+};
+const EXTRA_COLORS = [0xf778ba, 0x9be9a8, 0xffdf5d, 0x79c0ff];
+export function classColor(name) {
+  if (name in CLASS_COLORS) return CLASS_COLORS[name];
+  let h = 0;
+  for (const ch of String(name)) h = (h * 31 + ch.charCodeAt(0)) >>> 0;
+  return EXTRA_COLORS[h % EXTRA_COLORS.length];
+}
+
+export function cssColor(name) { return "#" + classColor(name).toString(16).padStart(6, "0"); }
+
+const HIGHLIGHT = [255, 64, 160]; // points inside the selected box
+const SLAB_MARGIN = 0.4; // metres of points beside the box the side and front views keep
+
+// Heights: dark blue (ground) through cyan, green, yellow to orange (tree tops); no pink in it,
+// so the selected box's pink points stand out.
+const STOPS = [[0, 35, 60, 130], [0.25, 30, 140, 200], [0.5, 60, 200, 120], [0.75, 230, 210, 60], [1, 255, 130, 40]];
+function ramp(t) {
+  t = Math.min(1, Math.max(0, t));
+  for (let k = 1; k < STOPS.length; k++) {
+    if (t <= STOPS[k][0]) {
+      const [t0, r0, g0, b0] = STOPS[k - 1], [t1, r1, g1, b1] = STOPS[k];
+      const u = (t - t0) / (t1 - t0);
+      return [r0 + u * (r1 - r0), g0 + u * (g1 - g0), b0 + u * (b1 - b0)];
+    }
+  }
+  return STOPS[STOPS.length - 1].slice(1);
+}
+
+const UNIT_EDGES = new THREE.EdgesGeometry(new THREE.BoxGeometry(1, 1, 1));
+const UNIT_FILL = new THREE.BoxGeometry(1, 1, 1);
+const HEADING = new THREE.BufferGeometry().setAttribute("position", new THREE.Float32BufferAttribute([
+  0, 0, 0, 0.5, 0, 0, // centre to the front face
+  0.5, -0.5, -0.5, 0.5, 0.5, 0.5, 0.5, 0.5, -0.5, 0.5, -0.5, 0.5, // a cross on the front face
+], 3));
+
+export class Viewer {
+  constructor(container, canvas, els) {
+    this.container = container;
+    this.canvas = canvas;
+    this.els = els;
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: false, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    this.renderer.setClearColor(0x0b0f14, 1);
+    this.renderer.setScissorTest(true);
+    this.scene = new THREE.Scene();
+    this.boxGroup = new THREE.Group();
+    this.proposalGroup = new THREE.Group();
+    this.helperGroup = new THREE.Group();
+    this.scene.add(this.boxGroup, this.proposalGroup, this.helperGroup);
+    this.materials = new Map();
+    this.points = null;
+    this.pointSize = 2;
+    this.colorMode = "height";
+    this.highlighted = [];
+    this.selectedBox = null;
+    this.labels = new Map();
+    this.renderCallbacks = [];
+    this.pending = false;
+
+    const main = new THREE.PerspectiveCamera(55, 1, 0.1, 600);
+    main.up.set(0, 0, 1);
+    main.position.set(-14, 0, 11);
+    const bev = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.1, 1000);
+    bev.up.set(1, 0, 0);
+    bev.position.set(20, 0, 300);
+    bev.lookAt(20, 0, 0);
+    const side = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.1, 200);
+    const front = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.1, 200);
+    side.up.set(0, 0, 1);
+    front.up.set(0, 0, 1);
+    this.cameras = { main, bev, side, front };
+    this.bevHalf = 30; // metres from the centre to the top edge at zoom 1
+    this.boxZoom = { side: 1, front: 1 };
+    this.controls = new OrbitControls(main, els.main);
+    this.controls.target.set(14, 0, -1);
+    this.controls.enableDamping = false;
+    this.controls.zoomSpeed = 1.2;
+    this.controls.addEventListener("change", () => this.requestRender());
+    main.lookAt(this.controls.target);
+
+    this.labelLayer = document.createElement("div");
+    this.labelLayer.className = "labels";
+    els.main.appendChild(this.labelLayer);
+
+    this.raycaster = new THREE.Raycaster();
+    new ResizeObserver(() => this.resize()).observe(container);
+    this.resize();
+  }
+
+  resize() {
+    const r = this.container.getBoundingClientRect();
+    this.renderer.setSize(Math.max(1, r.width), Math.max(1, r.height), false);
+    this.canvas.style.width = r.width + "px";
+    this.canvas.style.height = r.height + "px";
+    this.updateCameras();
+    this.requestRender();
+  }
+
+  rect(name) { return this.els[name].getBoundingClientRect(); }
+
+  aspect(name) {
+    const r = this.rect(name);
+    return r.height > 0 ? r.width / r.height : 1;
+  }
+
+  updateCameras() {
+    const main = this.cameras.main;
+    main.aspect = this.aspect("main");
+    main.updateProjectionMatrix();
+    const bev = this.cameras.bev, a = this.aspect("bev");
+    bev.left = -this.bevHalf * a; bev.right = this.bevHalf * a; bev.top = this.bevHalf; bev.bottom = -this.bevHalf;
+    bev.updateProjectionMatrix();
+    this.fitBoxViews();
+  }
+
+  // --- points ------------------------------------------------------------------------------
+
+  setFrame(decoded) {
+    if (this.points) {
+      this.scene.remove(this.points);
+      this.points.geometry.dispose();
+    }
+    this.decoded = decoded;
+    const geom = new THREE.BufferGeometry();
+    geom.setAttribute("position", new THREE.BufferAttribute(decoded.positions, 3));
+    this.baseColors = new Uint8Array(decoded.count * 3);
+    this.colors = new Uint8Array(decoded.count * 3);
+    geom.setAttribute("color", new THREE.BufferAttribute(this.colors, 3, true));
+    geom.computeBoundingSphere();
+    const mat = new THREE.PointsMaterial({ size: this.pointSize, vertexColors: true, sizeAttenuation: false });
+    this.points = new THREE.Points(geom, mat);
+    this.scene.add(this.points);
+    this.highlighted = [];
+    this.recolor();
+  }
+
+  setPointSize(size) {
+    this.pointSize = size;
+    if (this.points) this.points.material.size = size;
+    this.requestRender();
+  }
+
+  setColorMode(mode) {
+    this.colorMode = mode;
+    this.recolor();
+  }
+
+  recolor() {
+    if (!this.decoded) return;
+    const { count, positions, intensity } = this.decoded;
+    const c = this.baseColors;
+    if (this.colorMode === "intensity") {
+      for (let i = 0; i < count; i++) {
+        const t = Math.min(1, intensity[i] / 160);
+        c[3 * i] = 60 + 195 * t; c[3 * i + 1] = 70 + 170 * t; c[3 * i + 2] = 90 + 60 * t;
+      }
+    } else {
+      for (let i = 0; i < count; i++) {
+        const [r, g, b] = ramp((positions[3 * i + 2] + 2.0) / 4.0);
+        c[3 * i] = r; c[3 * i + 1] = g; c[3 * i + 2] = b;
+      }
+    }
+    this.colors.set(c);
+    for (const i of this.highlighted) this.colors.set(HIGHLIGHT, 3 * i);
+    this.points.geometry.attributes.color.needsUpdate = true;
+    this.requestRender();
+  }
+
+  // Recolour the points of the selected box (the paper's object recolouring).
+  highlight(indices) {
+    if (!this.points) return;
+    for (const i of this.highlighted) {
+      this.colors[3 * i] = this.baseColors[3 * i];
+      this.colors[3 * i + 1] = this.baseColors[3 * i + 1];
+      this.colors[3 * i + 2] = this.baseColors[3 * i + 2];
+    }
+    this.highlighted = indices;
+    for (const i of indices) this.colors.set(HIGHLIGHT, 3 * i);
+    this.points.geometry.attributes.color.needsUpdate = true;
+    this.requestRender();
+  }
+
+  // --- boxes -------------------------------------------------------------------------------
+
+  material(kind, color, opacity = 1) {
+    const key = `${kind}:${color}:${opacity}`;
+    if (!this.materials.has(key)) {
+      const m = kind === "fill"
+        ? new THREE.MeshBasicMaterial({ color, transparent: true, opacity, depthWrite: false, side: THREE.DoubleSide })
+        : new THREE.LineBasicMaterial({ color, transparent: opacity < 1, opacity });
+      this.materials.set(key, m);
+    }
+    return this.materials.get(key);
+  }
+
+  boxObject(b, { color, selected = false, locked = false, dim = false }) {
+    const g = new THREE.Group();
+    const lineColor = selected ? 0xffffff : color;
+    const opacity = dim ? 0.55 : locked ? 0.7 : 1;
+    g.add(new THREE.LineSegments(UNIT_EDGES, this.material("line", lineColor, opacity)));
+    g.add(new THREE.LineSegments(HEADING, this.material("line", selected ? 0xffffff : color, opacity)));
+    const fill = new THREE.Mesh(UNIT_FILL, this.material("fill", color, selected ? 0.16 : locked ? 0.1 : 0.05));
+    g.add(fill);
+    g.position.set(b[0], b[1], b[2]);
+    g.rotation.set(0, 0, b[6]);
+    g.scale.set(b[3], b[4], b[5]);
+    return { group: g, fill };
+  }
+
+  // boxes: [{uid, box, class_name, locked, track_id}]; one of them may be selected.
+  setBoxes(boxes, selectedUid) {
+    this.boxGroup.clear();
+    this.helperGroup.clear();
+    this.fills = [];
+    this.currentBoxes = boxes;
+    this.selectedBox = null;
+    for (const b of boxes) {
+      const selected = b.uid === selectedUid;
+      const { group, fill } = this.boxObject(b.box, { color: classColor(b.class_name), selected, locked: b.locked });
+      fill.userData.uid = b.uid;
+      this.fills.push(fill);
+      this.boxGroup.add(group);
+      if (selected) this.selectedBox = b;
+    }
+    if (this.selectedBox) this.addRotateHandle(this.selectedBox.box);
+    if (this.preview) this.helperGroup.add(this.boxObject(this.preview, { color: 0xffe066 }).group);
+    this.syncLabels(boxes, selectedUid);
+    this.fitBoxViews();
+    this.requestRender();
+  }
+
+  addRotateHandle(b) {
+    const [hx, hy] = this.rotateHandle(b);
+    const ring = new THREE.Mesh(new THREE.RingGeometry(0.16, 0.3, 20), this.material("fill", 0xffffff, 0.9));
+    ring.position.set(hx, hy, b[2] + b[5] / 2);
+    const front = fromBox(b, b[3] / 2, 0, b[5] / 2);
+    const stem = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3(...front), new THREE.Vector3(hx, hy, b[2] + b[5] / 2)]);
+    this.helperGroup.add(ring, new THREE.Line(stem, this.material("line", 0xffffff, 0.9)));
+  }
+
+  rotateHandle(b) {
+    const [x, y] = fromBox(b, b[3] / 2 + 0.8, 0, 0);
+    return [x, y];
+  }
+
+  setPreview(box) {
+    this.preview = box;
+    if (this.currentBoxes) this.setBoxes(this.currentBoxes, this.selectedBox && this.selectedBox.uid);
+  }
+
+  setProposals(list, highlightId) {
+    this.proposalGroup.clear();
+    for (const p of list || []) {
+      const g = new THREE.Group();
+      const on = p.id === highlightId;
+      g.add(new THREE.LineSegments(UNIT_EDGES, this.material("line", on ? 0xffffff : 0x8b95a5, on ? 1 : 0.6)));
+      g.add(new THREE.LineSegments(HEADING, this.material("line", on ? 0xffffff : 0x8b95a5, on ? 1 : 0.6)));
+      g.position.set(p.box[0], p.box[1], p.box[2]);
+      g.rotation.set(0, 0, p.box[6]);
+      g.scale.set(p.box[3], p.box[4], p.box[5]);
+      this.proposalGroup.add(g);
+    }
+    this.requestRender();
+  }
+
+  syncLabels(boxes, selectedUid) {
+    const keep = new Set();
+    for (const b of boxes) {
+      keep.add(b.uid);
+      let el = this.labels.get(b.uid);
+      if (!el) {
+        el = document.createElement("span");
+        el.className = "box-label";
+        this.labelLayer.appendChild(el);
+        this.labels.set(b.uid, el);
+      }
+      el.textContent = `${b.class_name} #${b.track_id}${b.locked ? " · locked" : ""}`;
+      el.style.borderColor = cssColor(b.class_name);
+      el.classList.toggle("selected", b.uid === selectedUid);
+      el.dataset.box = JSON.stringify(b.box);
+    }
+    for (const [uid, el] of this.labels) if (!keep.has(uid)) { el.remove(); this.labels.delete(uid); }
+  }
+
+  placeLabels() {
+    const r = this.rect("main");
+    const cam = this.cameras.main;
+    const v = new THREE.Vector3();
+    for (const el of this.labels.values()) {
+      const b = JSON.parse(el.dataset.box);
+      v.set(b[0], b[1], b[2] + b[5] / 2 + 0.3).project(cam);
+      const visible = v.z < 1 && Math.abs(v.x) <= 1 && Math.abs(v.y) <= 1;
+      el.style.display = visible ? "" : "none";
+      if (visible) {
+        el.style.left = `${((v.x + 1) / 2) * r.width}px`;
+        el.style.top = `${((1 - v.y) / 2) * r.height}px`;
+      }
+    }
+  }
+
+  // --- cameras of the box views ---------------------------------------------------------------
+
+  fitBoxViews() {
+    const b = this.selectedBox && this.selectedBox.box;
+    this.els.side.classList.toggle("empty", !b);
+    this.els.front.classList.toggle("empty", !b);
+    if (!b || this.freezeBoxViews) return;
+    const D = 60;
+    const setup = (cam, name, dir, depthHalf, horizHalf) => {
+      const [cx, cy, cz] = [b[0], b[1], b[2]];
+      cam.position.set(cx - dir[0] * D, cy - dir[1] * D, cz);
+      cam.lookAt(cx, cy, cz);
+      cam.near = D - depthHalf - SLAB_MARGIN;
+      cam.far = D + depthHalf + SLAB_MARGIN;
+      const a = this.aspect(name);
+      const vert = b[5] * 0.75 + 0.8, horiz = horizHalf * 1.35 + 0.8;
+      const H = Math.max(vert, horiz / a);
+      cam.left = -H * a; cam.right = H * a; cam.top = H; cam.bottom = -H;
+      cam.zoom = this.boxZoom[name];
+      cam.updateProjectionMatrix();
+    };
+    const c = Math.cos(b[6]), s = Math.sin(b[6]);
+    setup(this.cameras.side, "side", [-s, c], b[4] / 2, b[3] / 2); // looking along the box's +y: length across
+    setup(this.cameras.front, "front", [c, s], b[3] / 2, b[4] / 2); // looking along the heading: width across
+  }
+
+  focus(b) {
+    const t = new THREE.Vector3(b[0], b[1], b[2]);
+    const cam = this.cameras.main;
+    const offset = cam.position.clone().sub(this.controls.target);
+    const dist = Math.max(6, Math.max(b[3], b[4]) * 2.5);
+    offset.setLength(dist);
+    this.controls.target.copy(t);
+    cam.position.copy(t).add(offset);
+    cam.lookAt(t);
+    this.controls.update();
+    const bev = this.cameras.bev;
+    bev.position.set(b[0], b[1], 300);
+    bev.lookAt(b[0], b[1], 0);
+    bev.zoom = Math.max(1, this.bevHalf / Math.max(6, b[3] * 2.5));
+    bev.updateProjectionMatrix();
+    this.requestRender();
+  }
+
+  // --- screen <-> world ------------------------------------------------------------------------
+
+  ndc(name, clientX, clientY) {
+    const r = this.rect(name);
+    return new THREE.Vector2(((clientX - r.left) / r.width) * 2 - 1, -((clientY - r.top) / r.height) * 2 + 1);
+  }
+
+  // A world point under the pointer in an orthographic view (on the camera's plane).
+  unproject(name, clientX, clientY) {
+    const n = this.ndc(name, clientX, clientY);
+    return new THREE.Vector3(n.x, n.y, 0).unproject(this.cameras[name]);
+  }
+
+  project(name, x, y, z) {
+    const v = new THREE.Vector3(x, y, z).project(this.cameras[name]);
+    const r = this.rect(name);
+    return { x: r.left + ((v.x + 1) / 2) * r.width, y: r.top + ((1 - v.y) / 2) * r.height, inside: Math.abs(v.x) <= 1 && Math.abs(v.y) <= 1 && v.z < 1 };
+  }
+
+  metresPerPixel(name) {
+    const cam = this.cameras[name];
+    return (cam.right - cam.left) / cam.zoom / Math.max(1, this.rect(name).width);
+  }
+
+  // Box-local 2D coordinates under the pointer in the side ([lx, lz]) or front ([ly, lz]) view.
+  boxViewCoords(name, box, clientX, clientY) {
+    const w = this.unproject(name, clientX, clientY);
+    const [lx, ly, lz] = toBox(box, w.x, w.y, w.z);
+    return name === "side" ? [lx, lz] : [ly, lz];
+  }
+
+  pickPoint3D(clientX, clientY) {
+    if (!this.points) return null;
+    const cam = this.cameras.main;
+    this.raycaster.setFromCamera(this.ndc("main", clientX, clientY), cam);
+    const dist = cam.position.distanceTo(this.controls.target);
+    this.raycaster.params.Points.threshold = Math.max(0.05, dist * 0.006);
+    const hits = this.raycaster.intersectObject(this.points, false);
+    if (!hits.length) return null;
+    const p = this.decoded.positions, i = hits[0].index;
+    return [p[3 * i], p[3 * i + 1], p[3 * i + 2]];
+  }
+
+  pickBox3D(clientX, clientY) {
+    if (!this.fills || !this.fills.length) return null;
+    this.raycaster.setFromCamera(this.ndc("main", clientX, clientY), this.cameras.main);
+    const hits = this.raycaster.intersectObjects(this.fills, false);
+    return hits.length ? hits[0].object.userData.uid : null;
+  }
+
+  // --- rendering -------------------------------------------------------------------------------
+
+  requestRender() {
+    if (this.pending) return;
+    this.pending = true;
+    requestAnimationFrame(() => { this.pending = false; this.renderNow(); });
+  }
+
+  renderNow() {
+    const canvasRect = this.canvas.getBoundingClientRect();
+    const r = this.renderer;
+    const H = canvasRect.height;
+    r.setScissor(0, 0, canvasRect.width, H);
+    r.setViewport(0, 0, canvasRect.width, H);
+    r.clear();
+    for (const name of ["main", "bev", "side", "front"]) {
+      const e = this.rect(name);
+      if (e.width <= 1 || e.height <= 1) continue;
+      const left = e.left - canvasRect.left, bottom = H - (e.bottom - canvasRect.top);
+      r.setViewport(left, bottom, e.width, e.height);
+      r.setScissor(left, bottom, e.width, e.height);
+      if ((name === "side" || name === "front") && !this.selectedBox) {
+        r.clear();
+        continue;
+      }
+      this.proposalGroup.visible = name === "main" || name === "bev";
+      this.helperGroup.visible = name === "main" || name === "bev";
+      r.render(this.scene, this.cameras[name]);
+    }
+    this.placeLabels();
+    const callbacks = this.renderCallbacks;
+    this.renderCallbacks = [];
+    for (const fn of callbacks) fn(performance.now());
+  }
+
+  // Resolves after the next frame is drawn.
+  nextRender() {
+    return new Promise((resolve) => { this.renderCallbacks.push(resolve); this.requestRender(); });
+  }
+}

@@ -1,0 +1,222 @@
+// The reviewer's frame view: bird's-eye view (canvas) and 3D (three.js) of one frame's points, every
+// worker's boxes in its colour, the consensus (white, green once accepted) with its agreement, and
+// the reference on gold frames (red). Points arrive as the compact binary payload (sane/payload.py).
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+
+const root = document.getElementById("review-viewer");
+const bev = document.getElementById("review-bev");
+const ctx = bev.getContext("2d");
+const state = { points: null, data: null, view: { cx: 0, cy: 0, scale: 8 }, selected: null };
+const show = (id) => document.getElementById(id)?.checked ?? true;
+
+export async function decodePayload(buffer) {
+  // gzip( "SANEPTS1" | uint32 N | float32 scale, ox, oy, oz | int16 xyz * N | uint8 intensity * N )
+  const stream = new Blob([buffer]).stream().pipeThrough(new DecompressionStream("gzip"));
+  const raw = await new Response(stream).arrayBuffer();
+  const magic = new TextDecoder().decode(new Uint8Array(raw, 0, 8));
+  if (magic !== "SANEPTS1") throw new Error(`not a point payload (${magic})`);
+  const dv = new DataView(raw);
+  const n = dv.getUint32(8, true), scale = dv.getFloat32(12, true);
+  const o = [dv.getFloat32(16, true), dv.getFloat32(20, true), dv.getFloat32(24, true)];
+  const q = new Int16Array(raw, 28, n * 3);
+  const inten = new Uint8Array(raw, 28 + n * 6, n);
+  const xyz = new Float32Array(n * 3);
+  for (let i = 0; i < n * 3; i++) xyz[i] = q[i] * scale + o[i % 3];
+  return { n, xyz, inten };
+}
+
+function corners(b) {
+  // BEV corners of [x, y, z, l, w, h, yaw], counter-clockwise from front-right (sane.boxes.bev_corners)
+  const [x, y, , l, w, , yaw] = b, c = Math.cos(yaw), s = Math.sin(yaw);
+  return [[l / 2, -w / 2], [l / 2, w / 2], [-l / 2, w / 2], [-l / 2, -w / 2]].map(
+    ([u, v]) => [x + u * c - v * s, y + u * s + v * c]);
+}
+
+function toScreen(x, y) {
+  // LiDAR x (forward) points up the screen, y (left) to the left
+  const v = state.view;
+  return [bev.width / 2 - (y - v.cy) * v.scale, bev.height / 2 - (x - v.cx) * v.scale];
+}
+
+function toWorld(px, py) {
+  const v = state.view;
+  return [v.cx + (bev.height / 2 - py) / v.scale, v.cy + (bev.width / 2 - px) / v.scale];
+}
+
+function inside(b, x, y) {
+  const dx = x - b[0], dy = y - b[1], c = Math.cos(b[6]), s = Math.sin(b[6]);
+  return Math.abs(dx * c + dy * s) <= b[3] / 2 && Math.abs(-dx * s + dy * c) <= b[4] / 2;
+}
+
+function drawBox(b, colour, width, dash = []) {
+  const pts = corners(b).map(([x, y]) => toScreen(x, y));
+  ctx.strokeStyle = colour; ctx.lineWidth = width; ctx.setLineDash(dash);
+  ctx.beginPath();
+  pts.forEach(([px, py], i) => (i ? ctx.lineTo(px, py) : ctx.moveTo(px, py)));
+  ctx.closePath(); ctx.stroke();
+  const [fx, fy] = toScreen(b[0] + Math.cos(b[6]) * b[3] / 2, b[1] + Math.sin(b[6]) * b[3] / 2);
+  const [cx, cy] = toScreen(b[0], b[1]);
+  ctx.beginPath(); ctx.moveTo(cx, cy); ctx.lineTo(fx, fy); ctx.stroke();
+  ctx.setLineDash([]);
+}
+
+function drawBev() {
+  const { data, points } = state;
+  ctx.fillStyle = "#000"; ctx.fillRect(0, 0, bev.width, bev.height);
+  let drawn = { points: 0, workers: 0, consensus: 0, reference: 0 };
+  if (points && show("show-points")) {
+    const img = ctx.getImageData(0, 0, bev.width, bev.height), px = img.data;
+    for (let i = 0; i < points.n; i++) {
+      const [sx, sy] = toScreen(points.xyz[3 * i], points.xyz[3 * i + 1]);
+      const ix = sx | 0, iy = sy | 0;
+      if (ix < 0 || iy < 0 || ix >= bev.width || iy >= bev.height) continue;
+      const z = points.xyz[3 * i + 2], g = Math.max(60, Math.min(255, 140 + 60 * z)) | 0, k = 4 * (iy * bev.width + ix);
+      px[k] = g; px[k + 1] = g; px[k + 2] = g; px[k + 3] = 255; drawn.points++;
+    }
+    ctx.putImageData(img, 0, 0);
+  }
+  if (!data) return drawn;
+  if (show("show-reference")) for (const r of data.reference) { drawBox(r.box, "#ff4040", 1.5, [4, 3]); drawn.reference++; }
+  if (show("show-workers")) for (const w of data.workers) for (const b of w.boxes) { drawBox(b.box, w.colour, 1); drawn.workers++; }
+  if (show("show-consensus")) {
+    ctx.font = "12px system-ui, sans-serif";
+    for (const c of data.consensus) {
+      const colour = c.accepted ? "#59e07a" : c.in_result ? "#ffffff" : "#8a8f96";
+      drawBox(c.box, colour, c.id === state.selected ? 3.5 : 2);
+      const [tx, ty] = toScreen(c.box[0], c.box[1]);
+      ctx.fillStyle = colour;
+      ctx.fillText(`${Math.round(100 * c.agreement)}% ${c.class}`, tx + 8, ty - 8);
+      drawn.consensus++;
+    }
+  }
+  for (const [k, v] of Object.entries(drawn)) root.dataset[`drawn${k[0].toUpperCase()}${k.slice(1)}`] = v;
+  return drawn;
+}
+
+function fitView() {
+  const boxes = [...state.data.consensus, ...state.data.reference].map((b) => b.box);
+  if (!boxes.length) { state.view = { cx: 15, cy: 0, scale: bev.height / 60 }; return; }
+  const xs = boxes.map((b) => b[0]), ys = boxes.map((b) => b[1]);
+  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+  const span = Math.max(x1 - x0 + 16, (y1 - y0 + 16) * bev.height / bev.width, 20);
+  state.view = { cx: (x0 + x1) / 2, cy: (y0 + y1) / 2, scale: bev.height / span };
+}
+
+function select(id) {
+  state.selected = id;
+  document.querySelectorAll("#consensus-table tr[data-box-id]").forEach((tr) => {
+    const on = Number(tr.dataset.boxId) === id;
+    tr.classList.toggle("selected", on);
+    if (on) { tr.querySelector("details")?.setAttribute("open", ""); tr.scrollIntoView({ block: "nearest" }); }
+  });
+  root.dataset.selected = id ?? "";
+  drawBev(); draw3d();
+}
+
+// --- interaction -----------------------------------------------------------------------------------
+let drag = null;
+bev.addEventListener("mousedown", (e) => { drag = { x: e.offsetX, y: e.offsetY, moved: false }; bev.classList.add("dragging"); });
+window.addEventListener("mouseup", (e) => {
+  bev.classList.remove("dragging");
+  if (drag && !drag.moved && e.target === bev && state.data) {
+    const [x, y] = toWorld(e.offsetX, e.offsetY);
+    const hit = state.data.consensus.find((c) => inside(c.box, x, y));
+    select(hit ? hit.id : null);
+  }
+  drag = null;
+});
+bev.addEventListener("mousemove", (e) => {
+  if (!drag) return;
+  const dx = e.offsetX - drag.x, dy = e.offsetY - drag.y;
+  if (Math.abs(dx) + Math.abs(dy) > 2) drag.moved = true;
+  state.view.cy += dx / state.view.scale; state.view.cx += dy / state.view.scale;
+  drag.x = e.offsetX; drag.y = e.offsetY; drawBev();
+});
+bev.addEventListener("wheel", (e) => {
+  e.preventDefault();
+  const [wx, wy] = toWorld(e.offsetX, e.offsetY);
+  state.view.scale *= e.deltaY < 0 ? 1.15 : 1 / 1.15;
+  const [nx, ny] = toWorld(e.offsetX, e.offsetY);
+  state.view.cx += wx - nx; state.view.cy += wy - ny; drawBev();
+}, { passive: false });
+for (const id of ["show-points", "show-workers", "show-consensus", "show-reference"]) {
+  document.getElementById(id)?.addEventListener("change", () => { drawBev(); draw3d(); });
+}
+document.querySelectorAll("#consensus-table tr[data-box-id]").forEach((tr) =>
+  tr.addEventListener("click", (e) => { if (!e.target.closest("form, details")) select(Number(tr.dataset.boxId)); }));
+
+// --- 3D view ---------------------------------------------------------------------------------------
+const holder = document.getElementById("review-3d");
+let three = null;
+function setup3d() {
+  if (!holder || !window.WebGLRenderingContext) return null;
+  try {
+    const renderer = new THREE.WebGLRenderer({ antialias: true });
+    renderer.setSize(holder.clientWidth, holder.clientHeight);
+    holder.appendChild(renderer.domElement);
+    const scene = new THREE.Scene();
+    const camera = new THREE.PerspectiveCamera(55, holder.clientWidth / holder.clientHeight, 0.1, 500);
+    camera.up.set(0, 0, 1);
+    const controls = new OrbitControls(camera, renderer.domElement);
+    controls.addEventListener("change", () => renderer.render(scene, camera));
+    return { renderer, scene, camera, controls, groups: [] };
+  } catch (err) {
+    holder.textContent = `3D view unavailable (${err.message})`;
+    return null;
+  }
+}
+
+function boxLines(b, colour) {
+  const geom = new THREE.EdgesGeometry(new THREE.BoxGeometry(b[3], b[4], b[5]));
+  const lines = new THREE.LineSegments(geom, new THREE.LineBasicMaterial({ color: colour }));
+  lines.position.set(b[0], b[1], b[2]); lines.rotation.z = b[6];
+  return lines;
+}
+
+function draw3d() {
+  if (!three || !state.data) return;
+  for (const g of three.groups) three.scene.remove(g);
+  three.groups = [];
+  const add = (o) => { three.scene.add(o); three.groups.push(o); };
+  if (state.points && show("show-points")) {
+    const geom = new THREE.BufferGeometry();
+    geom.setAttribute("position", new THREE.BufferAttribute(state.points.xyz, 3));
+    add(new THREE.Points(geom, new THREE.PointsMaterial({ size: 0.05, color: 0x9aa4ad })));
+  }
+  if (show("show-reference")) for (const r of state.data.reference) add(boxLines(r.box, 0xff4040));
+  if (show("show-workers")) for (const w of state.data.workers) for (const b of w.boxes) add(boxLines(b.box, w.colour));
+  if (show("show-consensus")) for (const c of state.data.consensus) add(boxLines(c.box, c.accepted ? 0x59e07a : 0xffffff));
+  three.renderer.render(three.scene, three.camera);
+}
+
+function aim3d() {
+  if (!three) return;
+  const focus = state.data.consensus.find((c) => c.id === state.selected) ?? state.data.consensus[0];
+  const [x, y, z] = focus ? focus.box : [state.view.cx, state.view.cy, 0];
+  three.controls.target.set(x, y, z);
+  three.camera.position.set(x - 14, y - 10, z + 9);
+  three.controls.update();
+}
+
+async function main() {
+  try {
+    const data = await (await fetch(root.dataset.frameUrl, { credentials: "same-origin" })).json();
+    state.data = data;
+    fitView(); drawBev();
+    const buffer = await (await fetch(root.dataset.pointsUrl, { credentials: "same-origin" })).arrayBuffer();
+    state.points = await decodePayload(buffer);
+    root.dataset.points = state.points.n;
+    drawBev();
+    three = setup3d();
+    if (three) { aim3d(); draw3d(); }
+    document.body.dataset.reviewReady = "1";
+  } catch (err) {
+    root.dataset.error = err.message;
+    document.body.dataset.reviewReady = "error";
+    console.error(err);
+  }
+}
+
+window.saneReview = { state, toScreen, select, drawBev };
+main();

@@ -1,0 +1,1 @@
+"""The annotation tool's REST API (DRF + drf-spectacular): assignments, frames, boxes, engine calls."""

@@ -1,0 +1,224 @@
+"""Request and response shapes of the annotation API (they also make the OpenAPI schema).
+
+Boxes travel as the engine's seven numbers ``[x, y, z, l, w, h, yaw]`` (LiDAR frame, geometric
+centre, yaw about +z from +x). Frames are named by their index in the scene. Deeper checks (class
+in the ontology, frame in the assignment's range, sizes) happen in ``tasks.actions.annotation``.
+"""
+
+from __future__ import annotations
+
+from drf_spectacular.utils import extend_schema_field
+from rest_framework import serializers
+
+from tasks.actions.annotation import EDITABLE, FEATURES, SETTING_RULES, TRACKERS
+from tasks.models import Box
+
+
+
+@extend_schema_field({"type": "string", "description": "copy, motion or guided (as the tracker setting)"})
+class MethodField(serializers.ChoiceField):
+    """The tracker of a track request. Named once in the schema (as the setting's TrackerEnum):
+    the same choices under a second name would make a second enum."""
+
+    def __init__(self, **kwargs):
+        super().__init__(choices=TRACKERS, **kwargs)
+
+
+def seven(**kwargs) -> serializers.ListField:
+    """A box: [x, y, z, length, width, height, yaw] (metres, radians, LiDAR frame)."""
+    return serializers.ListField(child=serializers.FloatField(), min_length=7, max_length=7,
+                                 help_text="[x, y, z, length, width, height, yaw] in metres and radians, LiDAR frame",
+                                 **kwargs)
+
+
+class BoxStateSerializer(serializers.Serializer):
+    uid = serializers.UUIDField()
+    frame = serializers.IntegerField(help_text="frame index in the scene")
+    track_id = serializers.IntegerField()
+    class_name = serializers.CharField()
+    source = serializers.ChoiceField(choices=Box.Source.choices)
+    locked = serializers.BooleanField()
+    deleted = serializers.BooleanField()
+    version = serializers.IntegerField(help_text="bumped by every accepted write")
+    box = seven()
+    created_at = serializers.DateTimeField(allow_null=True)
+    updated_at = serializers.DateTimeField(allow_null=True)
+
+
+class BoxCreateSerializer(serializers.Serializer):
+    uid = serializers.UUIDField(required=False, help_text="the client's id; resending the same create is harmless")
+    frame = serializers.IntegerField()
+    track_id = serializers.IntegerField(required=False, allow_null=True, help_text="omitted: a new track")
+    class_name = serializers.CharField(max_length=50)
+    source = serializers.ChoiceField(choices=Box.Source.choices, default=Box.Source.MANUAL)
+    locked = serializers.BooleanField(default=False)
+    box = seven()
+    client_time = serializers.DateTimeField(required=False, allow_null=True)
+
+
+class BoxUpdateSerializer(serializers.Serializer):
+    version = serializers.IntegerField(help_text="the version this change is based on; a stale one gets 409")
+    track_id = serializers.IntegerField(required=False)
+    class_name = serializers.CharField(required=False, max_length=50)
+    locked = serializers.BooleanField(required=False)
+    deleted = serializers.BooleanField(required=False, help_text="false restores a deleted box (undo)")
+    box = seven(required=False)
+    client_time = serializers.DateTimeField(required=False, allow_null=True)
+
+
+class ErrorSerializer(serializers.Serializer):
+    detail = serializers.CharField()
+    current = BoxStateSerializer(required=False, allow_null=True, help_text="what the server holds (409)")
+
+
+class FrameInfoSerializer(serializers.Serializer):
+    index = serializers.IntegerField()
+    frame_id = serializers.CharField()
+    timestamp = serializers.FloatField(allow_null=True)
+    point_count = serializers.IntegerField()
+    payload_bytes = serializers.IntegerField()
+    points_url = serializers.CharField()
+
+
+class SettingsSerializer(serializers.Serializer):
+    oneclick_radius = serializers.FloatField(required=False, min_value=SETTING_RULES["oneclick_radius"][1],
+                                             max_value=SETTING_RULES["oneclick_radius"][2])
+    tracker = serializers.ChoiceField(choices=TRACKERS, required=False)
+    point_size = serializers.FloatField(required=False, min_value=SETTING_RULES["point_size"][1],
+                                        max_value=SETTING_RULES["point_size"][2])
+    color_mode = serializers.ChoiceField(choices=SETTING_RULES["color_mode"][1], required=False)
+    show_proposals = serializers.BooleanField(required=False)
+
+
+class AssignmentSerializer(serializers.Serializer):
+    id = serializers.IntegerField()
+    status = serializers.CharField()
+    writable = serializers.BooleanField()
+    scene = serializers.CharField()
+    project = serializers.CharField()
+    frame_start = serializers.IntegerField()
+    frame_end = serializers.IntegerField()
+    frames = FrameInfoSerializer(many=True)
+    ontology = serializers.ListField(child=serializers.CharField())
+    tool_config = serializers.CharField()
+    features = serializers.ListField(child=serializers.ChoiceField(choices=FEATURES))
+    settings = SettingsSerializer()
+    visited_frames = serializers.ListField(child=serializers.IntegerField())
+    last_frame = serializers.IntegerField(allow_null=True)
+    started_at = serializers.DateTimeField(allow_null=True)
+    submitted_at = serializers.DateTimeField(allow_null=True)
+
+
+class ProposalSerializer(serializers.Serializer):
+    id = serializers.IntegerField()
+    kind = serializers.CharField()
+    class_name = serializers.CharField(allow_null=True)
+    score = serializers.FloatField()
+    point_count = serializers.IntegerField()
+    track_key = serializers.IntegerField(allow_null=True)
+    box = seven()
+
+
+class OneClickRequestSerializer(serializers.Serializer):
+    click = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3,
+                                  help_text="the clicked point [x, y, z]")
+    params = serializers.DictField(required=False, help_text="OneClickParams overrides (unknown names refused)")
+
+
+class OneClickResponseSerializer(serializers.Serializer):
+    ok = serializers.BooleanField()
+    reason = serializers.CharField(allow_blank=True)
+    box = seven(allow_null=True)
+    class_name = serializers.CharField(allow_null=True)
+    point_count = serializers.IntegerField()
+    context_cached = serializers.BooleanField(help_text="false when this click paid for the frame's context")
+    ms = serializers.FloatField(help_text="server time of the call")
+    diagnostics = serializers.DictField()
+
+
+class BoxGeometryRequestSerializer(serializers.Serializer):
+    box = seven()
+    class_name = serializers.CharField(required=False, allow_null=True)
+
+
+class BoxGeometryResponseSerializer(serializers.Serializer):
+    box = seven()
+
+
+class TrackBoxSerializer(serializers.Serializer):
+    track_id = serializers.IntegerField()
+    box = seven()
+
+
+class TrackRequestSerializer(serializers.Serializer):
+    method = MethodField(required=False, help_text="default: the annotator's setting")
+    boxes = TrackBoxSerializer(many=True, help_text="boxes of this frame to carry to the next one")
+    obstacles = serializers.ListField(child=seven(), required=False,
+                                      help_text="boxes already final in the next frame (locked or edited)")
+
+
+class TrackResponseSerializer(serializers.Serializer):
+    to_frame = serializers.IntegerField()
+    method = serializers.CharField()
+    boxes = TrackBoxSerializer(many=True)
+    ms = serializers.FloatField()
+
+
+class EventSerializer(serializers.Serializer):
+    uid = serializers.CharField(max_length=64, required=False, allow_blank=True,
+                                help_text="the client's id; a resent event is stored once")
+    kind = serializers.CharField(max_length=40)
+    frame = serializers.IntegerField(required=False, allow_null=True)
+    box = serializers.CharField(required=False, allow_null=True, allow_blank=True, help_text="box uid")
+    data = serializers.DictField(required=False)
+    client_time = serializers.DateTimeField(required=False, allow_null=True)
+
+
+class EventBatchSerializer(serializers.Serializer):
+    events = EventSerializer(many=True, max_length=1000)
+
+
+class SyncOpSerializer(serializers.Serializer):
+    id = serializers.CharField(max_length=64, help_text="the client's id of the queued write")
+    op = serializers.ChoiceField(choices=["create", "update"])
+    uid = serializers.UUIDField()
+    base = serializers.IntegerField(required=False, allow_null=True, help_text="update: the version it is based on")
+    state = serializers.DictField(help_text=f"create: frame, track_id, class_name, source, locked, box; "
+                                            f"update: any of {', '.join(EDITABLE)}")
+    client_time = serializers.DateTimeField(required=False, allow_null=True)
+
+
+class SyncRequestSerializer(serializers.Serializer):
+    ops = SyncOpSerializer(many=True, max_length=500, required=False)
+    events = EventSerializer(many=True, max_length=1000, required=False)
+
+
+class SyncResultSerializer(serializers.Serializer):
+    id = serializers.CharField()
+    uid = serializers.UUIDField()
+    status = serializers.IntegerField()
+    box = BoxStateSerializer(required=False)
+    detail = serializers.CharField(required=False)
+    current = BoxStateSerializer(required=False, allow_null=True)
+
+
+class SyncResponseSerializer(serializers.Serializer):
+    results = SyncResultSerializer(many=True)
+    events_stored = serializers.IntegerField()
+
+
+class SubmitResponseSerializer(serializers.Serializer):
+    status = serializers.CharField()
+    submitted_at = serializers.DateTimeField()
+    active_seconds = serializers.FloatField()
+    boxes = serializers.IntegerField()
+    crowd = serializers.DictField(help_text="what the crowd backend answers (e.g. a completion code)")
+
+
+class TimingSerializer(serializers.Serializer):
+    active_seconds = serializers.FloatField()
+    objects = serializers.IntegerField()
+    seconds_per_object = serializers.FloatField(allow_null=True)
+    mean_edit_seconds = serializers.FloatField(allow_null=True)
+    per_box = serializers.DictField(child=serializers.FloatField())
+    idle_after_s = serializers.FloatField()

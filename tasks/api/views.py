@@ -1,0 +1,261 @@
+"""Endpoints of the annotation tool. Thin: access check, shape check, one action call.
+
+Every view works on one assignment (``/api/assignments/<pk>/...``) reached by its capability link or
+by a staff login (``tasks.api.permissions``). Reference boxes, DontCare regions and gold-frame
+choices are never part of any answer.
+"""
+
+from __future__ import annotations
+
+from django.core.files.storage import default_storage
+from django.http import HttpResponse, HttpResponseNotModified
+from django.urls import reverse
+from drf_spectacular.types import OpenApiTypes
+from drf_spectacular.utils import OpenApiParameter, OpenApiResponse, extend_schema
+from rest_framework import status
+from rest_framework.authentication import SessionAuthentication
+from rest_framework.response import Response
+from rest_framework.views import APIView
+
+from sane.errors import InputError
+from tasks.actions import annotation as act
+from tasks.actions.frames import ensure_payload
+from tasks.api import serializers as s
+from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
+
+TAG = ["annotation"]
+ERRORS = {400: s.ErrorSerializer, 403: s.ErrorSerializer, 404: s.ErrorSerializer, 409: s.ErrorSerializer}
+
+
+def _errors(*codes):
+    return {c: ERRORS[c] for c in codes}
+
+
+class AssignmentAPIView(APIView):
+    authentication_classes = [CapabilityAuthentication, SessionAuthentication]
+    permission_classes = [AssignmentAccess]
+
+    def assignment(self, pk):
+        return assignment_for(self.request, pk)
+
+    def handle_exception(self, exc):
+        if isinstance(exc, act.AnnotationError):
+            body = {"detail": exc.message, **exc.extra}
+            return Response(body, status=exc.status)
+        if isinstance(exc, InputError):
+            return Response({"detail": exc.reason}, status=status.HTTP_400_BAD_REQUEST)
+        return super().handle_exception(exc)
+
+    @staticmethod
+    def valid(serializer_class, data):
+        ser = serializer_class(data=data)
+        ser.is_valid(raise_exception=True)
+        return ser.validated_data
+
+
+def assignment_payload(request, assignment) -> dict:
+    frames = act.assignment_frames(assignment)
+    return {
+        "id": assignment.pk,
+        "status": assignment.status,
+        "writable": act.is_open(assignment),
+        "scene": assignment.task.scene.name,
+        "project": assignment.task.scene.project.name,
+        "frame_start": assignment.task.frame_start,
+        "frame_end": assignment.task.frame_end,
+        "frames": [{"index": f.index, "frame_id": f.frame_id, "timestamp": f.timestamp, "point_count": f.point_count,
+                    "payload_bytes": f.payload_bytes,
+                    "points_url": reverse("tasks:api-frame-points", args=[assignment.pk, f.index])} for f in frames],
+        "ontology": list(assignment.task.scene.project.ontology or []),
+        "tool_config": assignment.tool_config,
+        "features": act.tool_features(assignment),
+        "settings": act.tool_settings(assignment),
+        "visited_frames": list(assignment.visited_frames or []),
+        "last_frame": assignment.last_frame,
+        "started_at": assignment.started_at,
+        "submitted_at": assignment.submitted_at,
+    }
+
+
+class AssignmentDetail(AssignmentAPIView):
+    @extend_schema(tags=TAG, responses={200: s.AssignmentSerializer, **_errors(403, 404)},
+                   summary="The assignment: its frames, classes, enabled tools and the annotator's settings")
+    def get(self, request, pk):
+        assignment = self.assignment(pk)
+        if is_worker_request(request) or assignment.user_id == request.user.pk:
+            act.open_assignment(assignment)  # the annotator started; staff looking in does not start it
+        return Response(assignment_payload(request, assignment))
+
+
+class FramePoints(AssignmentAPIView):
+    @extend_schema(tags=TAG, summary="The frame's points: the compact binary payload (gzip, see sane.payload)",
+                   responses={(200, "application/octet-stream"): OpenApiTypes.BINARY, **_errors(403, 404)})
+    def get(self, request, pk, index):
+        assignment = self.assignment(pk)
+        frame = act.frame_in_range(assignment, index)
+        name = ensure_payload(frame)
+        etag = f'"{frame.pk}-{name.rsplit("/", 1)[-1]}-{frame.payload_bytes}"'
+        if request.headers.get("If-None-Match") == etag:
+            response = HttpResponseNotModified()
+        else:
+            with default_storage.open(name, "rb") as fh:
+                blob = fh.read()
+            # the stored gzip bytes as they are: the browser inflates them with DecompressionStream
+            response = HttpResponse(blob, content_type="application/octet-stream")
+            response["Content-Length"] = str(len(blob))
+            response["X-Sane-Points"] = str(frame.point_count)
+        response["ETag"] = etag
+        response["Cache-Control"] = "private, max-age=86400"
+        return response
+
+
+class FrameProposals(AssignmentAPIView):
+    @extend_schema(tags=TAG, responses={200: s.ProposalSerializer(many=True), **_errors(403, 404)},
+                   summary="Precomputed box proposals of the frame (automatic and tracked)")
+    def get(self, request, pk, index):
+        return Response(act.frame_proposals(self.assignment(pk), index))
+
+
+class OneClick(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=s.OneClickRequestSerializer,
+                   responses={200: s.OneClickResponseSerializer, **_errors(400, 403, 404)},
+                   summary="One-click annotation: the box of the object under a clicked point")
+    def post(self, request, pk, index):
+        assignment = self.assignment(pk)
+        data = self.valid(s.OneClickRequestSerializer, request.data)
+        return Response(act.one_click_at(assignment, index, data["click"], data.get("params")))
+
+
+class Refit(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=s.BoxGeometryRequestSerializer,
+                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 404)},
+                   summary="Re-fit a box to the points it holds")
+    def post(self, request, pk, index):
+        assignment = self.assignment(pk)
+        data = self.valid(s.BoxGeometryRequestSerializer, request.data)
+        return Response({"box": act.refit_box(assignment, index, data["box"], data.get("class_name"))})
+
+
+class EstimateHeight(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=s.BoxGeometryRequestSerializer,
+                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 404)},
+                   summary="Set a box's bottom on the ground and its top at the highest point over it")
+    def post(self, request, pk, index):
+        assignment = self.assignment(pk)
+        data = self.valid(s.BoxGeometryRequestSerializer, request.data)
+        return Response({"box": act.estimate_box_height(assignment, index, data["box"])})
+
+
+class Track(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=s.TrackRequestSerializer,
+                   responses={200: s.TrackResponseSerializer, **_errors(400, 403, 404)},
+                   summary="Carry boxes of this frame to the next one (copy, motion model or guided tracking)")
+    def post(self, request, pk, index):
+        assignment = self.assignment(pk)
+        data = self.valid(s.TrackRequestSerializer, request.data)
+        return Response(act.track_to_next(assignment, index, [dict(b) for b in data["boxes"]], data.get("method"),
+                                          data.get("obstacles")))
+
+
+FRAME_PARAM = OpenApiParameter("frame", int, description="only this frame (scene index)")
+DELETED_PARAM = OpenApiParameter("deleted", bool, description="include deleted boxes")
+
+
+class BoxList(AssignmentAPIView):
+    @extend_schema(tags=TAG, parameters=[FRAME_PARAM, DELETED_PARAM],
+                   responses={200: s.BoxStateSerializer(many=True), **_errors(403, 404)},
+                   summary="The assignment's boxes")
+    def get(self, request, pk):
+        assignment = self.assignment(pk)
+        frame = request.query_params.get("frame")
+        deleted = request.query_params.get("deleted", "").lower() in ("1", "true", "yes")
+        return Response(act.list_boxes(assignment, None if frame in (None, "") else frame, deleted))
+
+    @extend_schema(tags=TAG, request=s.BoxCreateSerializer,
+                   responses={201: s.BoxStateSerializer, 200: s.BoxStateSerializer, **_errors(400, 403, 404, 409)},
+                   summary="Create a box (200 when the same create was already stored)")
+    def post(self, request, pk):
+        assignment = self.assignment(pk)
+        data = self.valid(s.BoxCreateSerializer, request.data)
+        state, created = act.create_box(assignment, frame=data["frame"], box=data["box"], class_name=data["class_name"],
+                                        source=data["source"], track_id=data.get("track_id"), locked=data["locked"],
+                                        uid=data.get("uid"), client_time=data.get("client_time"))
+        return Response(state, status=status.HTTP_201_CREATED if created else status.HTTP_200_OK)
+
+
+VERSION_PARAM = OpenApiParameter("version", int, required=True, description="the version the deletion is based on")
+
+
+class BoxDetail(AssignmentAPIView):
+    @extend_schema(tags=TAG, responses={200: s.BoxStateSerializer, **_errors(403, 404)}, summary="One box")
+    def get(self, request, pk, uid):
+        return Response(act.get_box(self.assignment(pk), uid))
+
+    @extend_schema(tags=TAG, request=s.BoxUpdateSerializer,
+                   responses={200: s.BoxStateSerializer, **_errors(400, 403, 404, 409)},
+                   summary="Change a box; a change based on an old version is refused with 409")
+    def patch(self, request, pk, uid):
+        assignment = self.assignment(pk)
+        data = dict(self.valid(s.BoxUpdateSerializer, request.data))
+        version, client_time = data.pop("version"), data.pop("client_time", None)
+        return Response(act.update_box(assignment, uid, version, data, client_time))
+
+    @extend_schema(tags=TAG, parameters=[VERSION_PARAM],
+                   responses={200: s.BoxStateSerializer, **_errors(400, 403, 404, 409)},
+                   summary="Delete a box (kept as deleted, so undo can restore it)")
+    def delete(self, request, pk, uid):
+        assignment = self.assignment(pk)
+        return Response(act.delete_box(assignment, uid, request.query_params.get("version")))
+
+
+class Sync(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=s.SyncRequestSerializer,
+                   responses={200: s.SyncResponseSerializer, **_errors(400, 403, 404)},
+                   summary="The tool's queued box writes and events, applied in order (one result per write)")
+    def post(self, request, pk):
+        assignment = self.assignment(pk)
+        data = self.valid(s.SyncRequestSerializer, request.data)
+        ops = [{**op, "uid": str(op["uid"])} for op in data.get("ops", [])]
+        return Response(act.apply_batch(assignment, ops, [dict(e) for e in data.get("events", [])]))
+
+
+class Events(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=s.EventBatchSerializer,
+                   responses={200: OpenApiResponse(description="{stored: n}"), **_errors(400, 403, 404)},
+                   summary="Record a batch of the tool's events (frame views, activity, focus...)")
+    def post(self, request, pk):
+        assignment = self.assignment(pk)
+        data = self.valid(s.EventBatchSerializer, request.data)
+        return Response({"stored": act.record_events(assignment, [dict(e) for e in data["events"]])})
+
+
+class Settings(AssignmentAPIView):
+    @extend_schema(tags=TAG, responses={200: s.SettingsSerializer, **_errors(403, 404)},
+                   summary="The annotator's tool settings (kept per worker)")
+    def get(self, request, pk):
+        return Response(act.tool_settings(self.assignment(pk)))
+
+    @extend_schema(tags=TAG, request=s.SettingsSerializer, responses={200: s.SettingsSerializer, **_errors(400, 403)},
+                   summary="Change some of the annotator's tool settings")
+    def patch(self, request, pk):
+        assignment = self.assignment(pk)
+        return Response(act.save_tool_settings(assignment, self.valid(s.SettingsSerializer, request.data)))
+
+    @extend_schema(tags=TAG, request=s.SettingsSerializer, responses={200: s.SettingsSerializer, **_errors(400, 403)},
+                   summary="Change some of the annotator's tool settings (same as PATCH)")
+    def put(self, request, pk):
+        return self.patch(request, pk)
+
+
+class Submit(AssignmentAPIView):
+    @extend_schema(tags=TAG, request=None, responses={200: s.SubmitResponseSerializer, **_errors(400, 403, 409)},
+                   summary="Submit: every frame must have been visited; ends the assignment")
+    def post(self, request, pk):
+        return Response(act.submit(self.assignment(pk)))
+
+
+class Timing(AssignmentAPIView):
+    @extend_schema(tags=TAG, responses={200: s.TimingSerializer, **_errors(403, 404)},
+                   summary="Active time and time per object, computed from the events (idle time excluded)")
+    def get(self, request, pk):
+        return Response(act.timing_summary(self.assignment(pk)))

@@ -1,0 +1,255 @@
+"""Platform QA, read side: a task's submissions and gold boxes as ``sane.qa`` inputs, the report key,
+time per object, and the report's data. Everything that writes lives in ``tasks.actions.qa``.
+
+A task's submissions are the live (not deleted) boxes of its submitted assignments on the task's
+frames; workers are named by assignment id (a string), so one person's two assignments never mix.
+The reference is the ReferenceBox rows of the task's gold frames. Frames are named by their index.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+
+import numpy as np
+
+from sane.qa import QA_VERSION, Annotation, QAParams, QAResult, aggregate, quality
+from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox
+
+QA_PARAMS = QAParams()
+# Staff annotators (no Worker row) weigh in the consensus as a fairly trusted worker.
+STAFF_TRUST = 0.8
+# A pause between two events longer than this is idle time: it counts as this much, not more
+# (the annotation tool's IDLE_AFTER_S).
+IDLE_GAP_S = 30.0
+DONE = (Assignment.Status.SUBMITTED, Assignment.Status.APPROVED, Assignment.Status.REJECTED)
+OPEN = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS)
+
+
+def worker_key(assignment: Assignment) -> str:
+    return str(assignment.pk)
+
+
+def qa_assignments(task: AnnotationTask) -> list[Assignment]:
+    """The task's submitted assignments (approved and rejected ones were submitted too)."""
+    return list(task.assignments.filter(status__in=DONE).select_related("worker", "user").order_by("pk"))
+
+
+def is_complete(task: AnnotationTask) -> bool:
+    """All wanted assignments are in and none is still being worked on."""
+    statuses = list(task.assignments.values_list("status", flat=True))
+    return sum(s in DONE for s in statuses) >= max(1, task.assignments_wanted) and not any(s in OPEN for s in statuses)
+
+
+def group_of(assignment: Assignment) -> str:
+    """Table 1's worker group: skilled staff annotators or crowd workers."""
+    return "skilled" if assignment.user_id and not assignment.worker_id else "crowd"
+
+
+def worker_label(assignment: Assignment) -> str:
+    if assignment.worker_id:
+        return str(assignment.worker)
+    if assignment.user_id:
+        return assignment.user.get_username()
+    return f"assignment {assignment.pk}"
+
+
+def person_key(assignment: Assignment) -> str:
+    """Who did it, across tasks: the Worker row or the staff user."""
+    if assignment.worker_id:
+        return f"worker:{assignment.worker_id}"
+    if assignment.user_id:
+        return f"user:{assignment.user_id}"
+    return f"assignment:{assignment.pk}"
+
+
+def trust_of(assignment: Assignment) -> float:
+    return float(assignment.worker.trust_score) if assignment.worker_id else STAFF_TRUST
+
+
+def task_boxes(task: AnnotationTask, assignments) -> dict[str, list[Box]]:
+    """Live boxes per worker key, in a fixed order (frame index, track id, id)."""
+    rows = (Box.objects.filter(assignment__in=assignments, deleted=False,
+                               frame__scene_id=task.scene_id,
+                               frame__index__gte=task.frame_start, frame__index__lte=task.frame_end)
+            .select_related("frame").order_by("frame__index", "track_id", "pk"))
+    out: dict[str, list[Box]] = {worker_key(a): [] for a in assignments}
+    for box in rows:
+        out[str(box.assignment_id)].append(box)
+    return out
+
+
+def submissions_from(boxes: dict[str, list[Box]]) -> dict[str, list[Annotation]]:
+    return {w: [Annotation(b.frame.index, b.track_id, b.class_name, b.as_array()) for b in rows]
+            for w, rows in boxes.items()}
+
+
+def gold_frames(task: AnnotationTask) -> list[int]:
+    return sorted(int(i) for i in (task.gold_frames or []) if task.frame_start <= int(i) <= task.frame_end)
+
+
+def reference_rows(task: AnnotationTask) -> list[ReferenceBox]:
+    return list(ReferenceBox.objects.filter(frame__scene_id=task.scene_id, frame__index__in=gold_frames(task))
+                .select_related("frame").order_by("frame__index", "pk"))
+
+
+def reference_from(rows) -> list[Annotation]:
+    return [Annotation(r.frame.index, r.track_id, r.class_name, r.as_array()) for r in rows]
+
+
+def _digest(*parts) -> str:
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(json.dumps(part, sort_keys=True, separators=(",", ":")).encode())
+        h.update(b"\0")
+    return h.hexdigest()[:40]
+
+
+def report_key(task: AnnotationTask, assignments, boxes, refs) -> str:
+    """What the report was computed from: the boxes' content (not their timestamps or the
+    assignments' statuses, so approving a worker does not make the report stale), the gold boxes,
+    the engine version and the thresholds. Trust is left out on purpose: the report's own trust
+    update must not make the next run look new."""
+    subs = [[worker_key(a), [[b.frame.index, b.track_id, b.class_name, [repr(v) for v in b.as_array()]]
+                             for b in boxes[worker_key(a)]]] for a in assignments]
+    gold = [[r.frame.index, r.track_id, r.class_name, [repr(v) for v in r.as_array()]] for r in refs]
+    digest = _digest(QA_PARAMS.to_dict(), task.frame_start, task.frame_end, subs, gold_frames(task), gold)
+    return f"{QA_VERSION}-{digest}"
+
+
+# --- time per object ----------------------------------------------------------------------------
+
+
+def _active_between(times: np.ndarray, gaps: np.ndarray, start: float, end: float) -> float:
+    """Active seconds of the event timeline from ``start`` to ``end`` (both event times)."""
+    i, j = np.searchsorted(times, start, "left"), np.searchsorted(times, end, "left")
+    return float(gaps[i:j].sum())
+
+
+def annotation_time(assignment: Assignment, boxes: list[Box]) -> dict:
+    """Seconds spent and objects made by one assignment: the paper's time per object.
+
+    The annotation tool's own timing (``tasks.actions.annotation.timing_summary``, issue 8: active
+    time from the events, idle excluded, over the live boxes) is used when that module is there
+    and the assignment has events; otherwise ``own_annotation_time`` computes it here.
+    """
+    if importlib.util.find_spec("tasks.actions.annotation") is not None:
+        from tasks.actions import annotation
+
+        summary = getattr(annotation, "timing_summary", None)
+        if summary is not None and AnnotationEvent.objects.filter(assignment=assignment).exists():
+            t = summary(assignment)
+            objects = len(boxes)
+            seconds = float(t.get("active_seconds") or 0.0)
+            if objects and seconds > 0:
+                return {"objects": objects, "seconds": seconds, "per_object": seconds / objects,
+                        "source": "annotation_tool"}
+    return own_annotation_time(assignment, boxes)
+
+
+def own_annotation_time(assignment: Assignment, boxes: list[Box]) -> dict:
+    """Time per object without the annotation tool's timing action:
+    1. events (AnnotationEvent rows): per box, the active time from its first to its last event
+       (gaps between consecutive events of the assignment are clipped at IDLE_GAP_S), summed;
+    2. otherwise the assignment's active_seconds;
+    3. otherwise per box updated_at - created_at, summed.
+    Objects are the live boxes (one per frame and track): a box carried forward counts again.
+    """
+    objects = len(boxes)
+    out = {"objects": objects, "seconds": None, "per_object": None, "source": None}
+    if objects == 0:
+        return out
+    events = list(AnnotationEvent.objects.filter(assignment=assignment).values_list("box_id", "client_time", "at"))
+    seconds, source = None, None
+    if events:
+        stamps = sorted(((ct or at).timestamp(), box_id) for box_id, ct, at in events)
+        times = np.array([s[0] for s in stamps])
+        gaps = np.minimum(np.diff(times), IDLE_GAP_S)
+        spans: dict = {}
+        for t, box_id in stamps:
+            if box_id is not None:
+                lo, hi = spans.get(box_id, (t, t))
+                spans[box_id] = (min(lo, t), max(hi, t))
+        live = {b.pk for b in boxes}
+        total = sum(_active_between(times, gaps, lo, hi) for box_id, (lo, hi) in spans.items() if box_id in live)
+        if total > 0:
+            seconds, source = total, "events"
+    if seconds is None and assignment.active_seconds > 0:
+        seconds, source = float(assignment.active_seconds), "active_seconds"
+    if seconds is None:
+        total = sum(max((b.updated_at - b.created_at).total_seconds(), 0.0) for b in boxes)
+        if total > 0:
+            seconds, source = total, "box_timestamps"
+    if seconds is not None:
+        out.update(seconds=float(seconds), per_object=float(seconds) / objects, source=source)
+    return out
+
+
+# --- computing a task's QA ------------------------------------------------------------------------
+
+
+def compute(task: AnnotationTask, assignments=None) -> dict:
+    """Everything a report needs, read from the database and computed with ``sane.qa``.
+
+    Returns {"key", "result" (QAResult), "data" (the report's JSON), "boxes", "assignments"}.
+    """
+    assignments = qa_assignments(task) if assignments is None else list(assignments)
+    boxes = task_boxes(task, assignments)
+    refs = reference_rows(task)
+    trust = {worker_key(a): trust_of(a) for a in assignments}
+    gold = gold_frames(task)
+    result = aggregate(submissions_from(boxes), reference_from(refs) if gold else None, trust=trust,
+                       gold_frames=gold if gold else None, params=QA_PARAMS)
+    data = result.to_dict()
+    data["task"] = {"id": task.pk, "scene": task.scene_id, "scene_name": task.scene.name,
+                    "project": task.scene.project_id, "frame_start": task.frame_start,
+                    "frame_end": task.frame_end}
+    data["box_ids"] = {w: [b.pk for b in rows] for w, rows in boxes.items()}
+    data["reference_ids"] = [r.pk for r in refs]
+    info = {}
+    for a in assignments:
+        w = worker_key(a)
+        info[w] = {
+            "assignment": a.pk, "worker": a.worker_id, "user": a.user_id, "person": person_key(a),
+            "label": worker_label(a), "group": group_of(a), "tool_config": a.tool_config,
+            "status": a.status, "trust": trust[w],
+            "time": annotation_time(a, boxes[w]),
+            "quality": _quality(result, w),
+        }
+    data["assignments"] = info
+    return {"key": report_key(task, assignments, boxes, refs), "result": result, "data": data,
+            "boxes": boxes, "assignments": assignments}
+
+
+def _quality(result: QAResult, w: str) -> float | None:
+    """Gold quality where the worker had gold objects, else agreement quality."""
+    q = quality(result.gold.get(w))
+    return quality(result.agreement.get(w)) if q is None else q
+
+
+def latest_report(task: AnnotationTask) -> QAReport | None:
+    return task.qa_reports.order_by("-created_at", "-pk").first()
+
+
+def task_result(task: AnnotationTask) -> list[ConsensusBox]:
+    """The task's accepted labels: accepted boxes of its latest report."""
+    report = latest_report(task)
+    if report is None:
+        return []
+    return list(report.boxes.filter(accepted=True).select_related("frame").order_by("frame__index", "track_id", "pk"))
+
+
+def scores_of(result: QAResult, w: str) -> dict:
+    """The three numbers an assignment row carries (None where there is nothing to score)."""
+    agree = result.agreement.get(w) or {}
+    gold = result.gold.get(w) or {}
+    if agree.get("objects"):
+        agreement = agree.get("mean_iou")
+    else:  # the consensus holds no object: agreeing means having drawn nothing either
+        agreement = 0.0 if agree.get("extra_boxes") else 1.0
+    return {
+        "agreement_iou": agreement,
+        "gold_iou": gold.get("mean_iou") if gold.get("objects") else None,
+        "gold_recall": gold.get("recall_50") if gold.get("objects") else None,
+    }

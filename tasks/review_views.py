@@ -1,0 +1,352 @@
+"""Reviewer pages (staff only): a task's workers' boxes overlaid with the consensus, frame by frame;
+accept the consensus, fix or add a box, finish the review; project and scene QA reports.
+
+Views stay thin: they read through ``tasks.qa`` / ``tasks.reports`` and write through
+``tasks.actions.qa``. Bad input (``InputError``) answers 400 with the reason.
+"""
+
+from __future__ import annotations
+
+from django.contrib import messages
+from django.contrib.admin.views.decorators import staff_member_required
+from django.core.files.storage import default_storage
+from django.http import HttpResponse, HttpResponseBadRequest, JsonResponse
+from django.shortcuts import get_object_or_404, redirect, render
+from django.urls import reverse
+from django.utils.text import slugify
+from django.views.decorators.http import require_POST
+
+from sane.errors import InputError
+from tasks import qa
+from tasks.actions import qa as qa_actions
+from tasks.actions.frames import ensure_payload
+from tasks.models import AnnotationTask, Box, ConsensusBox, Frame, Project, ReferenceBox
+from tasks.reports import FORMATS, build_report, to_html_fragment
+from tasks.reports import render as render_report
+
+# one colour per worker on the review canvas (the consensus is drawn white, the reference red)
+WORKER_COLOURS = ("#4fb3ff", "#ff8a4f", "#d36bd0", "#e8d44d", "#6be3d6", "#a0a0ff", "#ffb3d9", "#c8a27a")
+GEOMETRY = ("x", "y", "z", "length", "width", "height", "yaw")
+
+
+def _wants_json(request) -> bool:
+    return "application/json" in request.headers.get("Accept", "")
+
+
+def _bad(request, exc: Exception):
+    if _wants_json(request):
+        return JsonResponse({"error": str(exc)}, status=400)
+    return HttpResponseBadRequest(render(request, "review/error.html", {"error": str(exc)}).content)
+
+
+def _done(request, task: AnnotationTask, message: str, frame: int | None = None, **payload):
+    if _wants_json(request):
+        return JsonResponse({"ok": True, "message": message, **payload})
+    messages.success(request, message)
+    url = reverse("review:task", args=[task.pk])
+    if frame is not None:
+        url += f"?frame={frame}"
+    return redirect(url)
+
+
+def _frame_arg(request, task: AnnotationTask) -> int:
+    raw = request.POST.get("frame") or request.GET.get("frame")
+    try:
+        index = int(raw) if raw not in (None, "") else task.frame_start
+    except ValueError:
+        raise InputError(f"frame must be a number, not {raw!r}") from None
+    if not task.frame_start <= index <= task.frame_end:
+        raise InputError(f"frame {index} is outside the task's frames {task.frame_start}-{task.frame_end}")
+    return index
+
+
+# --- pages ----------------------------------------------------------------------------------------
+
+
+@staff_member_required
+def index(request):
+    projects = []
+    for project in Project.objects.order_by("name"):
+        rows = []
+        tasks = AnnotationTask.objects.filter(scene__project=project).select_related("scene").order_by(
+            "scene__name", "frame_start")
+        for task in tasks:
+            report = qa.latest_report(task)
+            complete = qa.is_complete(task)
+            if report is None and not complete:
+                continue
+            clusters = (report.data.get("clusters", []) if report else [])
+            rows.append({"task": task, "report": report, "complete": complete, "clusters": len(clusters),
+                         "majority": sum(bool(c.get("in_result")) for c in clusters),
+                         "accepted": report.boxes.filter(accepted=True).count() if report else 0,
+                         "consensus_gold": (report.data.get("consensus_gold") or {}) if report else {}})
+        projects.append({"project": project, "rows": rows})
+    return render(request, "review/index.html", {"projects": projects})
+
+
+@staff_member_required
+def project_report(request, pk: int):
+    project = get_object_or_404(Project, pk=pk)
+    scene = None
+    if request.GET.get("scene"):
+        scene = get_object_or_404(project.scenes, pk=request.GET["scene"])
+    report = build_report(project, scene)
+    fmt = request.GET.get("format")
+    if fmt:
+        if fmt not in FORMATS:
+            return _bad(request, InputError(f"format must be one of {FORMATS}"))
+        body = render_report(report, fmt, request.GET.get("table") or None)
+        types = {"html": "text/html; charset=utf-8", "csv": "text/csv; charset=utf-8", "json": "application/json"}
+        response = HttpResponse(body, content_type=types[fmt])
+        if fmt != "html" or request.GET.get("download"):
+            name = slugify(project.name) + (f"-{slugify(scene.name)}" if scene else "")
+            response["Content-Disposition"] = f'attachment; filename="qa-{name}.{fmt}"'
+        return response
+    return render(request, "review/report.html", {"project": project, "scene": scene, "report": report,
+                                                  "fragment": to_html_fragment(report),
+                                                  "scenes": project.scenes.order_by("name")})
+
+
+def _worker_rows(report, task: AnnotationTask) -> list[dict]:
+    data = report.data if report else {}
+    out = []
+    for n, w in enumerate(data.get("workers", [])):
+        info = (data.get("assignments") or {}).get(w, {})
+        agree = (data.get("agreement") or {}).get(w) or {}
+        gold = (data.get("gold") or {}).get(w) or {}
+        out.append({"key": w, "label": info.get("label", w), "colour": WORKER_COLOURS[n % len(WORKER_COLOURS)],
+                    "group": info.get("group"), "tool_config": info.get("tool_config"),
+                    "agreement": agree, "gold": gold, "time": info.get("time") or {},
+                    "trust_after": ((data.get("trust_update") or {}).get("after") or {}).get(w),
+                    "tracks": ((data.get("agreement_tracks") or {}).get(w) or {})})
+    return out
+
+
+def _cluster_info(report) -> list[dict]:
+    return report.data.get("clusters", []) if report else []
+
+
+@staff_member_required
+def task_review(request, pk: int):
+    task = get_object_or_404(AnnotationTask.objects.select_related("scene__project"), pk=pk)
+    try:
+        index = _frame_arg(request, task)
+    except InputError as exc:
+        return _bad(request, exc)
+    report = qa.latest_report(task)
+    frames = list(task.scene.frames.filter(index__gte=task.frame_start, index__lte=task.frame_end).order_by("index"))
+    frame = next((f for f in frames if f.index == index), None)
+    if frame is None:
+        return _bad(request, InputError(f"the scene has no frame {index}"))
+    gold = set(qa.gold_frames(task))
+    workers = _worker_rows(report, task)
+    labels = {w["key"]: w["label"] for w in workers}
+    clusters = _cluster_info(report)
+    boxes = []
+    if report:
+        for cb in report.boxes.filter(frame=frame).order_by("cluster"):
+            info = clusters[cb.cluster] if 0 <= cb.cluster < len(clusters) else {}
+            members = {m["worker"]: m["iou"] for m in info.get("members", [])}
+            boxes.append({"row": cb, "in_result": info.get("in_result", False),
+                          "members": [{"label": labels.get(w["key"], w["key"]), "colour": w["colour"],
+                                       "iou": members.get(w["key"])} for w in workers],
+                          "geometry": [(f, getattr(cb, f)) for f in GEOMETRY]})
+    context = {
+        "task": task, "report": report, "frame": frame, "frames": frames, "gold": gold, "workers": workers,
+        "boxes": boxes, "ontology": task.scene.project.ontology or [],
+        "accepted": report.boxes.filter(accepted=True).count() if report else 0,
+        "complete": qa.is_complete(task), "review": (report.data.get("review") if report else None),
+        "prev": index - 1 if index > task.frame_start else None,
+        "next": index + 1 if index < task.frame_end else None,
+        "data_url": reverse("review:frame_data", args=[task.pk, index]),
+        "points_url": reverse("review:frame_points", args=[frame.pk]),
+        "consensus_gold": (report.data.get("consensus_gold") or {}) if report else {},
+    }
+    return render(request, "review/task.html", context)
+
+
+@staff_member_required
+def frame_data(request, pk: int, index: int):
+    """What the review canvas draws on one frame (JSON)."""
+    task = get_object_or_404(AnnotationTask, pk=pk)
+    if not task.frame_start <= index <= task.frame_end:
+        return JsonResponse({"error": f"frame {index} is outside the task"}, status=404)
+    frame = get_object_or_404(Frame, scene_id=task.scene_id, index=index)
+    report = qa.latest_report(task)
+    clusters = _cluster_info(report)
+    data = report.data if report else {}
+    membership = {}
+    for ci, c in enumerate(clusters):
+        for m in c.get("members", []):
+            ids = (data.get("box_ids") or {}).get(m["worker"], [])
+            if m["index"] < len(ids):
+                membership[ids[m["index"]]] = (ci, m["iou"])
+    workers = []
+    rows = _worker_rows(report, task)
+    if report:
+        all_ids = [i for ids in (data.get("box_ids") or {}).values() for i in ids]
+        by_assignment: dict = {}
+        for b in Box.objects.filter(pk__in=all_ids, frame=frame).order_by("track_id"):
+            by_assignment.setdefault(str(b.assignment_id), []).append(b)
+        for w in rows:
+            workers.append({"key": w["key"], "label": w["label"], "colour": w["colour"],
+                            "agreement_iou": w["agreement"].get("mean_iou"),
+                            "boxes": [{"id": b.pk, "box": list(b.as_array()), "class": b.class_name,
+                                       "track_id": b.track_id, "cluster": membership.get(b.pk, (None, None))[0],
+                                       "iou": membership.get(b.pk, (None, None))[1]}
+                                      for b in by_assignment.get(w["key"], [])]})
+    consensus = []
+    if report:
+        for cb in report.boxes.filter(frame=frame).order_by("cluster"):
+            info = clusters[cb.cluster] if 0 <= cb.cluster < len(clusters) else {}
+            consensus.append({"id": cb.pk, "cluster": cb.cluster, "box": list(cb.as_array()), "class": cb.class_name,
+                              "track_id": cb.track_id, "agreement": cb.agreement, "accepted": cb.accepted,
+                              "source": cb.source, "in_result": bool(info.get("in_result")),
+                              "members": info.get("members", [])})
+    reference = []
+    if index in set(qa.gold_frames(task)):
+        reference = [{"box": list(r.as_array()), "class": r.class_name, "track_id": r.track_id}
+                     for r in ReferenceBox.objects.filter(frame=frame)]
+    return JsonResponse({"frame": {"id": frame.pk, "index": frame.index, "frame_id": frame.frame_id,
+                                   "points_url": reverse("review:frame_points", args=[frame.pk]),
+                                   "gold": bool(reference)},
+                         "report": report.pk if report else None,
+                         "workers": workers, "consensus": consensus, "reference": reference})
+
+
+@staff_member_required
+def frame_points(request, pk: int):
+    """The frame's compact point payload (gzip; the page decompresses it itself)."""
+    frame = get_object_or_404(Frame, pk=pk)
+    name = ensure_payload(frame)
+    with default_storage.open(name, "rb") as fh:
+        blob = fh.read()
+    response = HttpResponse(blob, content_type="application/octet-stream")
+    response["Cache-Control"] = "private, max-age=3600"
+    return response
+
+
+# --- decisions ------------------------------------------------------------------------------------
+
+
+def _report_or_400(task):
+    report = qa.latest_report(task)
+    if report is None:
+        raise InputError("the task has no QA report yet")
+    return report
+
+
+def _box(pk: int) -> ConsensusBox:
+    return get_object_or_404(ConsensusBox.objects.select_related("report__task__scene__project", "frame"), pk=pk)
+
+
+def _current(box: ConsensusBox) -> None:
+    if qa.latest_report(box.report.task).pk != box.report_id:
+        raise InputError("this box belongs to an older QA report of the task; reload the page")
+
+
+@staff_member_required
+@require_POST
+def accept_all(request, pk: int):
+    task = get_object_or_404(AnnotationTask, pk=pk)
+    try:
+        report = _report_or_400(task)
+        raw = request.POST.get("min_agreement")
+        threshold = float(raw) if raw not in (None, "") else None
+        n = qa_actions.accept_boxes(report, min_agreement=threshold, user=request.user)
+    except (InputError, ValueError) as exc:
+        return _bad(request, exc)
+    return _done(request, task, f"{n} consensus box(es) accepted", request.POST.get("frame") or None, accepted=n)
+
+
+@staff_member_required
+@require_POST
+def accept_box(request, pk: int):
+    box = _box(pk)
+    try:
+        _current(box)
+    except InputError as exc:
+        return _bad(request, exc)
+    qa_actions.accept_boxes(box.report, ids=[box.pk], user=request.user)
+    return _done(request, box.report.task, f"box {box.pk} accepted", box.frame.index)
+
+
+@staff_member_required
+@require_POST
+def reject_box(request, pk: int):
+    box = _box(pk)
+    try:
+        _current(box)
+    except InputError as exc:
+        return _bad(request, exc)
+    qa_actions.reject_box(box, user=request.user)
+    return _done(request, box.report.task, f"box {box.pk} not accepted", box.frame.index)
+
+
+def _geometry(request) -> list:
+    missing = [f for f in GEOMETRY if request.POST.get(f) in (None, "")]
+    if missing:
+        raise InputError(f"missing {', '.join(missing)}")
+    try:
+        return [float(request.POST[f]) for f in GEOMETRY]
+    except ValueError:
+        raise InputError("x y z length width height yaw must be numbers") from None
+
+
+def _track(request):
+    raw = request.POST.get("track_id")
+    if raw in (None, ""):
+        return None
+    try:
+        return int(raw)
+    except ValueError:
+        raise InputError(f"track id must be a whole number, not {raw!r}") from None
+
+
+@staff_member_required
+@require_POST
+def fix_box(request, pk: int):
+    box = _box(pk)
+    try:
+        _current(box)
+        fixed = qa_actions.fix_box(box, _geometry(request), request.POST.get("class_name") or None, _track(request),
+                                   user=request.user)
+    except InputError as exc:
+        return _bad(request, exc)
+    return _done(request, box.report.task, f"box {box.pk} fixed", box.frame.index,
+                 box={"id": fixed.pk, "box": list(fixed.as_array())})
+
+
+@staff_member_required
+@require_POST
+def add_box(request, pk: int):
+    task = get_object_or_404(AnnotationTask.objects.select_related("scene__project"), pk=pk)
+    try:
+        report = _report_or_400(task)
+        index = _frame_arg(request, task)
+        track = _track(request)
+        box = qa_actions.add_box(report, index, _geometry(request), request.POST.get("class_name", ""),
+                                 -1 if track is None else track, user=request.user)
+    except InputError as exc:
+        return _bad(request, exc)
+    return _done(request, task, f"box {box.pk} added", index, box={"id": box.pk})
+
+
+@staff_member_required
+@require_POST
+def finish(request, pk: int):
+    task = get_object_or_404(AnnotationTask, pk=pk)
+    try:
+        qa_actions.finish_review(task, user=request.user)
+    except InputError as exc:
+        return _bad(request, exc)
+    return _done(request, task, "review finished: the accepted boxes are the task's result")
+
+
+@staff_member_required
+@require_POST
+def run_qa(request, pk: int):
+    task = get_object_or_404(AnnotationTask, pk=pk)
+    out = qa_actions.run_task_qa(task.pk)
+    msg = "QA report is current" if out.get("skipped") else "QA report stored"
+    return _done(request, task, out.get("reason") or msg, **{k: v for k, v in out.items() if k != "task"})
