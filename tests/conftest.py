@@ -41,3 +41,15 @@ def kitti_tracking_dir(data_dir) -> Path:
 @pytest.fixture(scope="session")
 def nuscenes_dir(data_dir) -> Path:
     return data_dir / "nuscenes"
+
+
+@pytest.fixture(autouse=True)
+def eager_platform_jobs():
+    """Jobs the code under test queues run in-process, as in the embedded default, even when CI
+    configures a broker. Tests that need a real worker send through the ``client_app`` fixture."""
+    from sane_platform.celery import app
+
+    previous = app.conf.task_always_eager, app.conf.task_eager_propagates
+    app.conf.task_always_eager, app.conf.task_eager_propagates = True, True
+    yield
+    app.conf.task_always_eager, app.conf.task_eager_propagates = previous
