@@ -23,8 +23,8 @@ setup: $(VENV)/.installed node_modules/.installed
 
 demo: setup
 	$(PY) manage.py migrate --noinput
-	$(PY) manage.py demo_setup
 	$(PY) manage.py bootstrap_admin
+	SANE_SITE_URL=http://$(HOST):$(PORT) $(PY) manage.py demo_setup
 	@echo ""
 	@echo "SAnE is starting on http://$(HOST):$(PORT)/"
 	@echo "  admin (project managers): http://$(HOST):$(PORT)/admin/"

@@ -8,7 +8,11 @@ from django.core.management import call_command
 from django.core.management.base import BaseCommand
 
 from tasks.actions.tasks import create_tasks_for_scene
-from tasks.models import Project
+from django.conf import settings
+from django.contrib.auth import get_user_model
+from django.urls import reverse
+
+from tasks.models import AnnotationTask, Assignment, Project
 
 
 class Command(BaseCommand):
@@ -31,3 +35,9 @@ class Command(BaseCommand):
                          stdout=self.stdout, stderr=self.stderr)
         made = sum(len(create_tasks_for_scene(scene)) for scene in project_row.scenes.all())
         self.stdout.write(f"demo project {project!r}: {project_row.scenes.count()} scene(s), {made} new task(s)")
+        staff = get_user_model().objects.filter(is_superuser=True).order_by("pk").first()
+        task = AnnotationTask.objects.filter(scene__project=project_row).order_by("pk").first()
+        if staff and task:
+            assignment, _ = Assignment.objects.get_or_create(task=task, user=staff, defaults={"tool_config": "all"})
+            self.stdout.write(f"annotate as {staff.username}: {settings.SITE_URL}"
+                              f"{reverse('tasks:annotate-staff', args=[assignment.pk])}")
