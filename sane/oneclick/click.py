@@ -24,6 +24,7 @@ from sane.oneclick.fit import fit_cluster, guess_class, thin_bev, top_band_span
 from sane.oneclick.grow import dbscan_components, grow_components, growth_radius, split_components
 from sane.oneclick.lshape import fit_rectangle, rectangle_at
 from sane.oneclick.params import SIZE_PRIORS, OneClickParams
+from sane.oneclick.structure import drop_far_sheet
 from sane.segmentation.base import CYCLIST, PEDESTRIAN, VEHICLE
 
 NO_OBJECT = "no object here"
@@ -308,6 +309,10 @@ def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = 
     if fg_pts.size < prm.min_points:
         return _fail(f"{NO_OBJECT}: only {fg_pts.size} points near the click "
                      f"(at least {prm.min_points} needed)", t0, **diag)
+    if prm.drop_structures and prm.mode == "grow":
+        kept = drop_far_sheet(ctx, fg_pts)
+        diag["structure_points"] = int(fg_pts.size - kept.size)
+        fg_pts = kept
     cls = _segmenter_class(ctx, fg_pts)
     diag["class_source"] = "segmenter" if cls else "size"
     xyz = ctx.fg_xyz[fg_pts]
@@ -315,6 +320,9 @@ def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = 
     fit = fit_cluster(xyz, ctx.ground, prm, class_name=cls, visibility=ctx.range_image)
     if prm.merge_pieces and prm.mode == "grow" and fit.reach is not None:
         merged = _merge_pieces(ctx, fg_pts, fit, prm)
+        if merged is not None and prm.drop_structures:
+            merged = drop_far_sheet(ctx, merged)
+            merged = None if merged.size <= fg_pts.size else merged
         if merged is not None:
             refit = fit_cluster(ctx.fg_xyz[merged], ctx.ground, prm, class_name=cls,
                                 visibility=ctx.range_image)

@@ -69,6 +69,10 @@ class OneClickParams:
     """Add the foreground lying where the fitted object may hide (behind its seen faces, up to its
     class size, where the scanner did not see through) and fit again: sparse far cars and dark
     cars fall into pieces the growing radius does not bridge."""
+    drop_structures: bool = True
+    """Drop a straight vertical sheet (fence, wall, hedge) that stands behind the rest of the
+    cluster, as seen from the sensor, and runs on past it: no face of the object (see
+    ``structure``)."""
     split_people: bool = True
     """Split a person-sized cluster whose top (heads) falls into several separate groups."""
 

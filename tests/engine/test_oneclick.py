@@ -363,3 +363,29 @@ def test_vehicle_footprint_leaves_the_mirrors_out():
     few = np.vstack([pts[pts[:, 2] > 0.9], pts[pts[:, 2] <= 0.9][:5]])
     rect = body_bounds(few, ground, 0.0, 0.0, 1.5)
     assert rect.extent[1] > 2.1
+
+
+@pytest.mark.parametrize("x, gap, wall_height", [(30.0, 0.3, 2.2), (35.0, 0.4, 1.8)])
+def test_car_glued_to_a_fence_behind_it_loses_the_fence(x, gap, wall_height):
+    # a long thin wall just behind a far car: the growing glues them; the wall is no face of the
+    # car (the car lies between it and the sensor) and runs on past the cluster
+    car = [x, -3.0, 0, 4.2, 1.7, 1.5, 0.0]
+    frame = _frame([{"cls": "Car", "box": car},
+                    {"cls": "Wall", "box": [x, -3.0 - 0.85 - gap - 0.1, 0, 20.0, 0.2, wall_height, 0]}])
+    keep = OneClickParams(drop_structures=False)
+    _, [(ref, glued)] = _click_all(frame, keep)
+    _, [(_, res)] = _click_all(frame)
+    assert res.ok and bev_iou(res.box, ref) >= 0.75
+    assert bev_iou(res.box, ref) > bev_iou(glued.box, ref) + 0.1
+    assert res.box[4] <= 1.9  # the width is the car's, not car + gap + wall
+
+
+def test_a_cars_own_faces_are_never_a_far_sheet(lone_car_context, lone_car):
+    from sane.oneclick.structure import drop_far_sheet, far_sheet
+
+    ctx = lone_car_context
+    ref = lone_car.labels.boxes[0]
+    inside = np.flatnonzero(np.all(np.abs((ctx.fg_xyz[:, :2] - ref[:2])) <= 2.5, axis=1))
+    xyz = ctx.fg_xyz[inside]
+    assert far_sheet(xyz, ctx.ground.height_above(xyz)) is None
+    assert np.array_equal(drop_far_sheet(ctx, inside), inside)
