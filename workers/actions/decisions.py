@@ -86,13 +86,7 @@ def approve(assignment: Assignment, feedback: str = "", by: str = "policy", reas
         if _rejection_sent(crowd):
             raise CrowdError(f"assignment {assignment.pk} was already rejected")
         if crowd.decision != CrowdAssignment.Decision.APPROVED:
-            crowd.decision = CrowdAssignment.Decision.APPROVED
-            crowd.feedback = feedback
-            crowd.decision_reason = reason
-            crowd.decided_at = timezone.now()
-            crowd.decided_by = by
-            crowd.decision_state = CrowdAssignment.CallState.PENDING
-            crowd.save()
+            _record_decision(crowd, CrowdAssignment.Decision.APPROVED, feedback, reason, by)
         pub = crowd.publication
         payment, _ = Payment.objects.get_or_create(
             key=reward_key(assignment),
@@ -105,6 +99,17 @@ def approve(assignment: Assignment, feedback: str = "", by: str = "policy", reas
     Assignment.objects.filter(pk=assignment.pk).update(status=Assignment.Status.APPROVED)
     return payment
 
+
+
+def _record_decision(crowd: CrowdAssignment, decision: str, feedback: str, reason: str, by: str) -> None:
+    """Store the decision before the backend call, so a retry knows what was decided and by whom."""
+    crowd.decision = decision
+    crowd.feedback = feedback
+    crowd.decision_reason = reason
+    crowd.decided_at = timezone.now()
+    crowd.decided_by = by
+    crowd.decision_state = CrowdAssignment.CallState.PENDING
+    crowd.save()
 
 def reject(assignment: Assignment, feedback: str, by: str = "policy", reason: str = "",
            backend: CrowdBackend | None = None) -> CrowdAssignment:
@@ -120,13 +125,7 @@ def reject(assignment: Assignment, feedback: str, by: str = "policy", reason: st
             raise CrowdError(f"assignment {assignment.pk} was already approved")
         if _rejection_sent(crowd):
             return crowd
-        crowd.decision = CrowdAssignment.Decision.REJECTED
-        crowd.feedback = feedback
-        crowd.decision_reason = reason
-        crowd.decided_at = timezone.now()
-        crowd.decided_by = by
-        crowd.decision_state = CrowdAssignment.CallState.PENDING
-        crowd.save()
+        _record_decision(crowd, CrowdAssignment.Decision.REJECTED, feedback, reason, by)
     try:
         _backend(crowd, backend).reject(crowd.external_id, feedback)
     except CrowdError as exc:
