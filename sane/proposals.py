@@ -20,10 +20,29 @@ from scipy.spatial import cKDTree
 from sane.boxes import transform_boxes, wrap_yaw
 from sane.tracking.motion import MotionModel
 
-PROPOSER_VERSION = "1"
+PROPOSER_VERSION = "2"
 CLUSTER_RADIUS = 0.5  # metres: foreground points closer than this belong to one cluster
 MIN_CLUSTER_POINTS = 15
 MAX_PROPOSALS = 200
+MAX_CLUSTER_EXTENT = 25.0  # metres: a foreground cluster wider than any vehicle is a building or hedge
+HEIGHT_SLACK = (0.45, 1.6)  # a proposal's height must lie within these factors of its class's height
+
+
+def plausible(box: np.ndarray, class_name: str | None, observed_extent=None) -> bool:
+    """Whether a fitted box could be an object of its class: walls, hedges and kerbs are not."""
+    from sane.oneclick import SIZE_PRIORS
+
+    prior = SIZE_PRIORS.get(class_name or "")
+    if prior is None:
+        return False
+    length, width, height = (float(v) for v in box[3:6])
+    if length > prior.max_length or width > prior.max_width:
+        return False
+    if not HEIGHT_SLACK[0] * prior.height <= height <= HEIGHT_SLACK[1] * prior.height:
+        return False
+    if observed_extent is not None and max(observed_extent) > prior.max_length:
+        return False
+    return True
 
 
 @dataclass
@@ -82,12 +101,16 @@ def propose_frame(points: np.ndarray, segmenter=None, params=None) -> FramePropo
         if idx.size < MIN_CLUSTER_POINTS:
             continue
         xy = points[idx, :2]
+        if np.max(xy.max(axis=0) - xy.min(axis=0)) > MAX_CLUSTER_EXTENT:
+            continue
         click = points[idx[np.argmin(((xy - xy.mean(axis=0)) ** 2).sum(axis=1))], :3]
         result = one_click(ctx, click, params)
+        claimed[idx] = True
         if not result.ok:
             continue
         claimed[result.indices] = True
-        claimed[idx] = True
+        if not plausible(result.box, result.class_name, result.diagnostics.get("observed_extent")):
+            continue
         boxes.append(result.box)
         classes.append(result.class_name or "Car")
         counts.append(len(result.indices))
