@@ -1,0 +1,93 @@
+"""The segmenter model file: weights plus everything needed to trust them.
+
+A file holds a format tag and version, the class list, the architecture, the feature
+normalisation it was trained with, the loss and Algorithm 1 parameters, and the training command
+and data. Loading checks all of that against this code and raises ``ModelError`` with the reason
+(missing, not a model, wrong version, features that no longer match): a silently mismatched model
+would label points wrongly without any error.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import torch
+
+from sane.errors import ModelError
+from sane.segmentation.base import CLASS_NAMES
+from sane.segmentation.features import FEATURE_NAMES, NORMALISATION, ROWS
+from sane.segmentation.network import RangeUNet
+
+FORMAT = "sane-segmenter"
+FORMAT_VERSION = 1
+CLASSES = [CLASS_NAMES[i] for i in sorted(CLASS_NAMES)]
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+
+
+def default_model_path(loss: str) -> Path:
+    """The shipped model of a loss ('ce' or 'denoise')."""
+    return MODELS_DIR / f"segmenter-{loss}.pt"
+
+
+def save_model(path, net: RangeUNet, *, cols: int, loss: str, params: dict | None, meta: dict,
+               fg_threshold: float | None = None, class_threshold: float | None = None) -> None:
+    """Write the model file atomically (a temporary file renamed over ``path``)."""
+    payload = {
+        "format": FORMAT,
+        "version": FORMAT_VERSION,
+        "classes": list(CLASSES),
+        "arch": {"name": "range-unet", "widths": list(net.widths), "in_ch": len(FEATURE_NAMES),
+                 "point_hidden": net.point_head[0].out_features, "rows": ROWS, "cols": int(cols)},
+        "features": {"names": list(FEATURE_NAMES), "normalisation": NORMALISATION},
+        "loss": loss,
+        "params": dict(params or {}),
+        "meta": dict(meta),
+        "inference": {"fg_threshold": None if fg_threshold is None else float(fg_threshold),
+                      "class_threshold": None if class_threshold is None else float(class_threshold)},
+        "state_dict": {k: v.detach().cpu().clone() for k, v in net.state_dict().items()},
+    }
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as fh:
+        fh.write(buf.getvalue())
+    os.replace(tmp, path)
+
+
+def load_model(path) -> tuple[RangeUNet, dict]:
+    """(network in eval mode, the file's header without the weights); ModelError when unusable."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ModelError(f"{path}: segmenter model file not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a corrupt or foreign file
+        raise ModelError(f"{path}: not a readable segmenter model file ({type(exc).__name__})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ModelError(f"{path}: not a SAnE segmenter model file")
+    version = payload.get("version")
+    if version != FORMAT_VERSION:
+        raise ModelError(
+            f"{path}: model format version {version!r}, this code reads version {FORMAT_VERSION}; "
+            "retrain it with python -m sane.segmentation.train")
+    if payload.get("classes") != CLASSES:
+        raise ModelError(f"{path}: model classes {payload.get('classes')} differ from {CLASSES}")
+    feats = payload.get("features", {})
+    if feats.get("names") != list(FEATURE_NAMES) or feats.get("normalisation") != NORMALISATION:
+        raise ModelError(f"{path}: model was trained with other input features than this code computes")
+    arch = payload.get("arch", {})
+    try:
+        if arch.get("name") != "range-unet" or arch.get("rows") != ROWS:
+            raise ValueError(f"unknown architecture {arch}")
+        net = RangeUNet(in_ch=int(arch["in_ch"]), widths=tuple(arch["widths"]),
+                        n_classes=len(CLASSES), point_hidden=int(arch["point_hidden"]))
+        net.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise ModelError(f"{path}: model weights do not fit the network ({exc})") from None
+    net.eval()
+    header = {k: v for k, v in payload.items() if k != "state_dict"}
+    return net, header

@@ -1,0 +1,240 @@
+"""``python -m sane.segmentation.train``: train the range-image segmenter on the CPU.
+
+    python -m sane.segmentation.train --data DIR [--data DIR2 ...] [--synthetic N] \\
+        --loss ce|denoise --out FILE [--steps S | --epochs E] [--seed 0] [--lr 2e-3] [--batch 4]
+
+Real frames come from ``sane.io.load_dataset`` (targets only inside camera 2's image, where KITTI
+labels exist); synthetic frames from ``sane.synthetic`` are labelled all around, so their crops are
+taken at any azimuth. Each batch item is drawn from the real frames with probability
+``--real-fraction`` and from the synthetic ones otherwise. The learning rate follows a warm-up and
+a cosine decay over the run; ``--minutes`` caps the wall time, the schedule then decays over
+whichever of steps and minutes ends first (faster, but no longer bit-reproducible).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import shlex
+import sys
+import time
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from sane.errors import InputError, SaneError
+from sane.segmentation.dataset import (
+    CROP_COLS,
+    DEFAULT_COLS,
+    RANGE_REF,
+    Augment,
+    Sample,
+    make_sample,
+    training_batch,
+)
+from sane.segmentation.modelfile import save_model
+from sane.segmentation.network import RangeUNet
+from sane.segmentation.weights import DEFAULT_PARAMS
+
+
+def real_samples(dirs, loss: str, params: dict) -> list[Sample]:
+    """Samples of every frame with points, labels and a calibration in the given folders."""
+    from sane.io import load_dataset
+
+    out = []
+    for d in dirs:
+        for scene in load_dataset(d):
+            for frame in scene.frames:
+                if frame.calib is None:
+                    continue
+                out.append(make_sample(frame, loss, params, use_calib=True))
+                frame.drop_points()
+    return out
+
+
+# Every other synthetic frame is a street crowded with pedestrians and cyclists: the default street
+# gives them ~1 % of the object points, too few for the classes to be learnt in a short CPU run.
+CROWDED = {"n_cars": 8, "n_pedestrians": 24, "n_cyclists": 10}
+
+
+def synthetic_samples(n: int, seed: int, loss: str, params: dict, progress: bool = True) -> list[Sample]:
+    """``n`` independent synthetic frames (one scene each, seeds derived from ``seed``)."""
+    if n <= 0:
+        return []
+    from sane.synthetic import SyntheticConfig, make_scene
+
+    out = []
+    for i in tqdm(range(n), desc="synthetic scenes", disable=not progress, leave=False):
+        extra = CROWDED if i % 2 else {}
+        scene = make_scene(SyntheticConfig(seed=1_000_003 * (seed + 1) + i, n_frames=1, **extra))
+        for frame in scene.frames:
+            s = make_sample(frame, loss, params, use_calib=False)
+            s.name = f"synthetic/{i}"
+            out.append(s)
+    return out
+
+
+def lr_at(progress: float, warmup: float = 0.05) -> float:
+    """Learning-rate factor: linear warm-up, then cosine decay to 2 % at progress 1."""
+    if progress < warmup:
+        return (progress + 1e-3) / warmup
+    t = min(1.0, (progress - warmup) / (1.0 - warmup))
+    return 0.02 + 0.98 * 0.5 * (1.0 + np.cos(np.pi * t))
+
+
+def train(real: list[Sample], synth: list[Sample], *, steps: int, batch: int = 4, lr: float = 2e-3,
+          seed: int = 0, real_fraction: float = 0.5, minutes: float | None = None,
+          widths=(16, 32, 48, 64), cols: int = DEFAULT_COLS, crop_cols: int = CROP_COLS,
+          aug: Augment | None = None, progress: bool = True, log=None,
+          range_ref: float = RANGE_REF) -> tuple[RangeUNet, dict]:
+    """Train a fresh network; returns it (eval mode) and a small record of the run."""
+    if not real and not synth:
+        raise InputError("no training frames: give --data folders with labels or --synthetic N")
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    aug = aug or Augment()
+    net = RangeUNet(widths=widths)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    p_real = real_fraction if (real and synth) else (1.0 if real else 0.0)
+    t0 = time.monotonic()
+    budget = None if minutes is None else minutes * 60.0
+    history = []
+    bar = tqdm(total=steps, desc="training", disable=not progress, dynamic_ncols=True)
+    step = 0
+    net.train()
+    while step < steps:
+        elapsed = time.monotonic() - t0
+        prog = step / steps
+        if budget is not None:
+            if elapsed >= budget:
+                break
+            prog = max(prog, elapsed / budget)
+        for g in opt.param_groups:
+            g["lr"] = lr * lr_at(prog)
+        items = []
+        for _ in range(batch):
+            pool = real if rng.random() < p_real else synth
+            items.append(pool[int(rng.integers(len(pool)))])
+        # synthetic frames are labelled all around: crop them at a random azimuth
+        b = training_batch(items, rng, aug, cols=cols, crop_cols=crop_cols,
+                           random_crop=[s.name.startswith("synthetic/") for s in items],
+                           range_ref=range_ref)
+        if b["targets"].numel() == 0:
+            continue
+        logits = net(b["img"], b["batch"], b["pixel"], b["point_feat"], b["behind"])
+        ce = torch.nn.functional.cross_entropy(logits, b["targets"], reduction="none")
+        loss = (ce * b["weights"]).sum() / b["targets"].numel()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
+        opt.step()
+        history.append(float(loss.detach()))
+        step += 1
+        bar.update(1)
+        if step % 10 == 0:
+            bar.set_postfix(loss=f"{np.mean(history[-50:]):.4f}", lr=f"{opt.param_groups[0]['lr']:.1e}")
+        if log is not None and step % 100 == 0:
+            log(f"step {step} loss {np.mean(history[-100:]):.4f}")
+    bar.close()
+    net.eval()
+    record = {"steps": step, "seconds": round(time.monotonic() - t0, 1),
+              "loss_first50": float(np.mean(history[:50])) if history else None,
+              "loss_last50": float(np.mean(history[-50:])) if history else None,
+              "history": history}
+    return net, record
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sane.segmentation.train", description=__doc__.split("\n")[0])
+    p.add_argument("--data", action="append", default=[], metavar="DIR", help="labelled data folder (repeatable)")
+    p.add_argument("--synthetic", type=int, default=0, metavar="N", help="add N synthetic frames")
+    p.add_argument("--loss", choices=("ce", "denoise"), required=True)
+    p.add_argument("--out", required=True, metavar="FILE", help="model file to write")
+    p.add_argument("--steps", type=int, default=None, help="optimisation steps (default 2000)")
+    p.add_argument("--epochs", type=float, default=None, help="passes over the frames (instead of --steps)")
+    p.add_argument("--minutes", type=float, default=None, help="stop after this many minutes")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--lr", type=float, default=2e-3)
+    p.add_argument("--batch", type=int, default=4)
+    p.add_argument("--real-fraction", type=float, default=0.5,
+                   help="share of batch items drawn from the real frames when both kinds are given")
+    for k, v in DEFAULT_PARAMS.items():
+        p.add_argument(f"--{k}", type=float, default=v, help=f"Algorithm 1 {k} (default {v})")
+    p.add_argument("--range-ref", type=float, default=RANGE_REF,
+                   help="weight each point's loss by (range / this)^2, capped at 16 "
+                        f"(default {RANGE_REF:g}: no range weighting)")
+    p.add_argument("--fg-threshold", type=float, default=None,
+                   help="stored in the model: foreground when P(background) is below this "
+                        "(default: argmax)")
+    p.add_argument("--class-threshold", type=float, default=None,
+                   help="stored in the model: a foreground point's class is reported only when its "
+                        "probability given foreground reaches this (default: always)")
+    p.add_argument("--sidecar", action="store_true",
+                   help="also write FILE's header (command, data, thresholds; no weights) as FILE.json")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: OMP_NUM_THREADS)")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser().parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    params = {k: getattr(args, k) for k in DEFAULT_PARAMS}
+    try:
+        real = real_samples(args.data, args.loss, params)
+        synth = synthetic_samples(args.synthetic, args.seed, args.loss, params, not args.no_progress)
+        n_items = len(real) + len(synth)
+        if args.steps is not None:
+            steps = args.steps
+        elif args.epochs is not None:
+            steps = max(1, int(round(args.epochs * n_items / args.batch)))
+        else:
+            steps = 2000
+        print(f"training on {len(real)} real and {len(synth)} synthetic frames, {steps} steps "
+              f"of {args.batch}, loss {args.loss}", file=sys.stderr)
+        net, record = train(real, synth, steps=steps, batch=args.batch, lr=args.lr, seed=args.seed,
+                            real_fraction=args.real_fraction, minutes=args.minutes,
+                            range_ref=args.range_ref,
+                            progress=not args.no_progress,
+                            log=(lambda msg: print(msg, file=sys.stderr, flush=True)) if args.no_progress else None)
+    except SaneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    digest = hashlib.sha256()
+    for v in net.state_dict().values():
+        digest.update(v.detach().numpy().tobytes())
+    meta = {
+        "id": digest.hexdigest()[:12],
+        "command": "python -m sane.segmentation.train " + shlex.join(argv),
+        "data": [os.path.abspath(d) for d in args.data],
+        "real_frames": len(real),
+        "synthetic_frames": len(synth),
+        "seed": args.seed, "lr": args.lr, "batch": args.batch, "real_fraction": args.real_fraction,
+        "range_ref": args.range_ref,
+        "steps": record["steps"], "seconds": record["seconds"],
+        "loss_first50": record["loss_first50"], "loss_last50": record["loss_last50"],
+        "torch": str(torch.__version__), "threads": torch.get_num_threads(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    save_model(args.out, net, cols=DEFAULT_COLS, loss=args.loss, params=params if args.loss == "denoise" else {},
+               meta=meta, fg_threshold=args.fg_threshold, class_threshold=args.class_threshold)
+    if args.sidecar:
+        import json
+
+        from sane.segmentation.modelfile import load_model
+
+        _, header = load_model(args.out)
+        with open(os.path.splitext(args.out)[0] + ".json", "w", encoding="utf-8") as fh:
+            json.dump(header, fh, indent=1, sort_keys=True)
+            fh.write("\n")
+    print(f"wrote {args.out}: {record['steps']} steps in {record['seconds']} s, "
+          f"loss {record['loss_first50']:.4f} -> {record['loss_last50']:.4f}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
