@@ -241,7 +241,8 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     context = chromium.new_context(viewport=VIEWPORT)
     page = open_tool(context, url, errors)
     page.keyboard.press("Escape")
-    assert state(page)["proposals"]  # precomputed proposals show as grey boxes
+    # precomputed proposals show as grey boxes; they load after the first frame renders
+    page.wait_for_function("saneTool.state().proposals.length > 0", timeout=30_000)
 
     def project(view, p):
         return page.evaluate("([v, p]) => saneTool.project(v, p[0], p[1], p[2])", [view, list(map(float, p))])
