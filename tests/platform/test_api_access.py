@@ -63,18 +63,20 @@ def test_a_worker_link_opens_its_own_assignment_only(scene):
     assert not theirs.boxes.exists()
     # a forged or tampered capability is refused, as is no capability at all
     forged = APIClient()
-    forged.credentials(HTTP_X_SANE_CAPABILITY=capability(mine)[:-2] + "xx")
+    valid = capability(mine)
+    forged.credentials(HTTP_X_SANE_CAPABILITY=valid[:-1] + ("A" if valid[-1] != "A" else "B"))
     assert forged.get(api(mine)).status_code == 401
     token_only = APIClient()
     token_only.credentials(HTTP_X_SANE_CAPABILITY=mine.token)
     assert token_only.get(api(mine)).status_code == 401
     assert APIClient().get(api(mine)).status_code in (401, 403)
     # the pages: a link opens the tool; a bad link says why
-    page = APIClient().get(f"/annotate/{capability(mine)}/")
+    link = capability(mine)  # signed once: a second signature made a second later differs
+    page = APIClient().get(f"/annotate/{link}/")
     assert page.status_code == 200 and b"annotate/main.js" in page.content
     assert page["Referrer-Policy"] == "same-origin" and page["Cache-Control"] == "no-store"
     config = json.loads(re.search(rb'id="sane-config" type="application/json">(.*?)</script>', page.content).group(1))
-    assert config["assignment"] == mine.pk and config["capability"] == capability(mine)
+    assert config["assignment"] == mine.pk and config["capability"] == link
     assert APIClient().get(f"/annotate/{mine.token}/").status_code == 403
 
 
