@@ -23,7 +23,7 @@ export class App {
     this.cfg = cfg;
     this.api = new Api(cfg);
     this.store = new BoxStore();
-    this.history = new History();
+    this.history = new History(500, `sane:history:v1:${cfg.assignment}`); // kept across reloads
     this.frames = new Map(); // index -> {decoded, index, bytes}
     this.proposals = new Map(); // frame index -> list
     this.mode = "select";
@@ -64,6 +64,7 @@ export class App {
     const boxes = await this.retrying(() => this.api.get("boxes/?deleted=1"));
     this.store.load(boxes);
     this.replayQueue();
+    this.history.restore(this.store); // undo reaches back past a reload, unless the boxes changed elsewhere
     if (!this.info.writable) this.setReadOnly(`This assignment is ${this.info.status.replace("_", " ")}: you can look, not change.`);
     this.applySettings();
     this.buildStaticUi();
@@ -423,6 +424,7 @@ export class App {
     }
     if (r.closed) {
       this.sync.clear();
+      this.history.clear();
       this.setReadOnly(r.detail);
       return;
     }
@@ -720,6 +722,7 @@ export class App {
     }
     this.closeOverlays();
     this.submitted = res;
+    this.history.clear();
     this.setReadOnly("Submitted: thank you! The boxes are read-only now.");
     this.showDone(res);
   }

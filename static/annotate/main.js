@@ -21,6 +21,7 @@ window.saneTool = {
     pendingEvents: app.sync.events.length,
     syncFailures: app.sync.failures,
     canUndo: app.history.canUndo(),
+    canRedo: app.history.canRedo(),
     proposals: app.visibleProposals().map((p) => ({ id: p.id, box: p.box })),
     highlightedProposal: app.hlProposal || null,
     boxes: app.store.allLive().map((b) => ({ uid: b.uid, frame: b.frame, track_id: b.track_id, class_name: b.class_name,

@@ -73,11 +73,16 @@ export class BoxStore {
   remove(uid) { this.boxes.delete(uid); }
 }
 
+// How many undo and redo steps outlive a reload (each side); localStorage also holds the save queue.
+const KEPT_STEPS = 100;
+
 export class History {
-  constructor(limit = 500) {
+  // storageKey: where the steps are kept so that a reload or a closed tab keeps the undo history.
+  constructor(limit = 500, storageKey = null) {
     this.done = [];
     this.undone = [];
     this.limit = limit;
+    this.key = storageKey;
   }
 
   // changes: [{uid, before (state or null when created), after}]; entries with the same mergeKey
@@ -96,6 +101,7 @@ export class History {
       if (this.done.length > this.limit) this.done.shift();
     }
     this.undone = [];
+    this.save();
   }
 
   canUndo() { return this.done.length > 0; }
@@ -104,12 +110,80 @@ export class History {
   popUndo() {
     const e = this.done.pop();
     if (e) this.undone.push(e);
+    this.save();
     return e;
   }
 
   popRedo() {
     const e = this.undone.pop();
     if (e) this.done.push(e);
+    this.save();
     return e;
   }
+
+  clear() {
+    this.done = [];
+    this.undone = [];
+    if (this.key) try { localStorage.removeItem(this.key); } catch { /* nothing kept */ }
+  }
+
+  save() {
+    if (!this.key) return;
+    const keep = (list) => list.slice(-KEPT_STEPS).map((e) => ({ label: e.label, changes: e.changes }));
+    try {
+      localStorage.setItem(this.key, JSON.stringify({ v: 1, done: keep(this.done), undone: keep(this.undone) }));
+    } catch { /* storage full: the history stays in memory; the save queue matters more */ }
+  }
+
+  // The steps kept by an earlier page, if they still describe the boxes as they are now (another
+  // device or a reviewer may have changed them since: then undoing them would overwrite that work,
+  // so the history starts empty). Returns how many steps came back.
+  restore(store) {
+    if (!this.key) return 0;
+    let saved;
+    try { saved = JSON.parse(localStorage.getItem(this.key) || "null"); } catch { saved = null; }
+    if (!saved || saved.v !== 1 || !Array.isArray(saved.done) || !Array.isArray(saved.undone)
+        || ![...saved.done, ...saved.undone].every(validEntry)) {
+      this.clear();
+      return 0;
+    }
+    const expected = expectedNow(saved.done, saved.undone);
+    for (const [uid, state] of expected) {
+      const cur = store.get(uid);
+      const gone = !cur || cur.deleted;
+      if (state === null || state.deleted ? !gone : !(cur && sameState(cur, state))) {
+        this.clear();
+        return 0;
+      }
+    }
+    const revive = (e) => ({ label: e.label, changes: e.changes, mergeKey: null, at: -Infinity });
+    this.done = saved.done.map(revive);
+    this.undone = saved.undone.map(revive);
+    return this.done.length + this.undone.length;
+  }
+}
+
+function validState(s) {
+  return s && typeof s === "object" && Array.isArray(s.box) && s.box.length === 7
+    && s.box.every((v) => typeof v === "number" && Number.isFinite(v))
+    && Number.isInteger(s.frame) && Number.isInteger(s.track_id) && typeof s.class_name === "string";
+}
+
+function validEntry(e) {
+  return e && typeof e.label === "string" && Array.isArray(e.changes) && e.changes.length > 0
+    && e.changes.every((c) => c && typeof c.uid === "string" && validState(c.after)
+      && (c.before === null || validState(c.before)));
+}
+
+// Each box's state once every done step is applied and no undone one: the newest done step's
+// "after", else (a box only undone steps touched) the "before" of the oldest of those.
+function expectedNow(done, undone) {
+  const out = new Map();
+  for (let i = undone.length - 1; i >= 0; i--) {
+    for (const c of undone[i].changes) if (!out.has(c.uid)) out.set(c.uid, c.before);
+  }
+  const fromDone = new Map();
+  for (const e of done) for (const c of e.changes) fromDone.set(c.uid, c.after);
+  for (const [uid, state] of fromDone) out.set(uid, state);
+  return out;
 }

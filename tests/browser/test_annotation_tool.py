@@ -172,6 +172,13 @@ def test_annotate_a_kitti_sequence_in_chromium(chromium, live_server, kitti_scen
         assert shown[uid]["locked"] == row.locked and shown[uid]["version"] == row.version
     assert state(page)["frame"] == 1  # back where the worker left off
 
+    # the undo history came back too: the lock made in the closed tab is undone, then redone
+    assert state(page)["canUndo"]
+    page.keyboard.press("Control+z")
+    assert not next(b for b in state(page)["boxes"] if b["uid"] == carried["uid"])["locked"]
+    page.keyboard.press("Control+Shift+z")
+    assert next(b for b in state(page)["boxes"] if b["uid"] == carried["uid"])["locked"]
+
     # 7. delete the first box and one-click the car again: a round trip on a warm frame context
     page.keyboard.press("ArrowLeft")
     page.wait_for_function("saneTool.state().frame === 0")
@@ -336,6 +343,29 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     assert len(stored) == 2
     for b in state(page)["boxes"]:
         np.testing.assert_allclose(stored[b["uid"]].as_array(), b["box"], atol=1e-6)
+
+    # the undo history outlives a reload, but not a change made elsewhere (a reviewer, another
+    # device): undoing then would overwrite that work
+    page.reload()
+    page.wait_for_function("window.saneTool && window.saneTool.metrics.first_render_ms !== null", timeout=90_000)
+    assert state(page)["canUndo"]
+    moved_elsewhere = next(iter(stored.values()))
+    Box.objects.filter(pk=moved_elsewhere.pk).update(x=moved_elsewhere.x + 1.0, version=moved_elsewhere.version + 1)
+    page.reload()
+    page.wait_for_function("window.saneTool && window.saneTool.metrics.first_render_ms !== null", timeout=90_000)
+    assert not state(page)["canUndo"] and not state(page)["canRedo"]
+    page.keyboard.press("Control+z")
+    shown = next(b for b in state(page)["boxes"] if b["uid"] == str(moved_elsewhere.uid))
+    assert shown["box"][0] == pytest.approx(moved_elsewhere.x + 1.0)
+    # a corrupt stored history is dropped, not trusted
+    kept = page.evaluate("""async () => {
+        const src = document.querySelector('script[type=module]').src.replace(/main[^/]*\\.js$/, 'store.js');
+        const m = await import(src);
+        localStorage.setItem('sane:test-history', '{"v": 1, "done": [{"label": "x", "changes": [{"uid": 1}]}]}');
+        const h = new m.History(10, 'sane:test-history');
+        return [h.restore(new m.BoxStore()), localStorage.getItem('sane:test-history')];
+    }""")
+    assert kept == [0, None]
 
     # a second tab of the same assignment takes over; the first one pauses
     second = open_tool(context, url, errors)
