@@ -7,7 +7,9 @@ import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 const root = document.getElementById("review-viewer");
 const bev = document.getElementById("review-bev");
 const ctx = bev.getContext("2d");
-const state = { points: null, data: null, view: { cx: 0, cy: 0, scale: 8 }, selected: null };
+const state = { points: null, data: null, view: { cx: 0, cy: 0, scale: 8 }, selected: null, edit: null };
+const EDIT_COLOUR = "#ffb020";
+const HANDLE_PX = 9; // how near the heading handle a press must be to turn the box
 const show = (id) => document.getElementById(id)?.checked ?? true;
 
 export async function decodePayload(buffer) {
@@ -83,7 +85,9 @@ function drawBev() {
     ctx.font = "12px system-ui, sans-serif";
     for (const c of data.consensus) {
       const colour = c.accepted ? "#59e07a" : c.in_result ? "#ffffff" : "#8a8f96";
-      drawBox(c.box, colour, c.id === state.selected ? 3.5 : 2);
+      const editing = state.edit && state.edit.id === c.id;
+      drawBox(c.box, colour, c.id === state.selected ? 3.5 : 2, editing ? [2, 4] : []);
+      if (editing) drawDraft(state.edit.box);
       const [tx, ty] = toScreen(c.box[0], c.box[1]);
       ctx.fillStyle = colour;
       ctx.fillText(`${Math.round(100 * c.agreement)}% ${c.class}`, tx + 8, ty - 8);
@@ -92,6 +96,17 @@ function drawBev() {
   }
   for (const [k, v] of Object.entries(drawn)) root.dataset[`drawn${k[0].toUpperCase()}${k.slice(1)}`] = v;
   return drawn;
+}
+
+function headingHandle(b) {
+  return toScreen(b[0] + Math.cos(b[6]) * (b[3] / 2 + 0.8), b[1] + Math.sin(b[6]) * (b[3] / 2 + 0.8));
+}
+
+function drawDraft(b) {
+  drawBox(b, EDIT_COLOUR, 2.5);
+  const [hx, hy] = headingHandle(b);
+  ctx.fillStyle = EDIT_COLOUR;
+  ctx.beginPath(); ctx.arc(hx, hy, 5, 0, 2 * Math.PI); ctx.fill();
 }
 
 function fitView() {
@@ -103,26 +118,108 @@ function fitView() {
   state.view = { cx: (x0 + x1) / 2, cy: (y0 + y1) / 2, scale: bev.height / span };
 }
 
+// Scroll the box list (not the page) to the row: the canvas must stay under the reviewer's mouse.
+function showRow(tr) {
+  const panel = tr.closest(".review-boxes");
+  if (!panel) return;
+  const pr = panel.getBoundingClientRect(), rr = tr.getBoundingClientRect();
+  if (rr.top < pr.top || rr.bottom > pr.bottom) panel.scrollTop += rr.top - pr.top - panel.clientHeight / 3;
+}
+
 function select(id) {
+  if (state.edit && state.edit.id !== id) discardEdit(false);
   state.selected = id;
   document.querySelectorAll("#consensus-table tr[data-box-id]").forEach((tr) => {
     const on = Number(tr.dataset.boxId) === id;
     tr.classList.toggle("selected", on);
-    if (on) { tr.querySelector("details")?.setAttribute("open", ""); tr.scrollIntoView({ block: "nearest" }); }
+    if (on) { tr.querySelector("details")?.setAttribute("open", ""); showRow(tr); }
   });
   root.dataset.selected = id ?? "";
   drawBev(); draw3d();
 }
 
+// --- editing the selected consensus box --------------------------------------------------------
+// A drag moves the selected box, its handle turns it, Shift+click on a worker's box copies that
+// box; the fix form below shows the numbers as they change and "save fix" stores them (the same
+// form a reviewer can type into). Esc puts the box back.
+const GEOMETRY = ["x", "y", "z", "length", "width", "height", "yaw"];
+const fixForm = (id) => document.querySelector(`form.fix-form[data-box-id="${id}"]`);
+// by selector, not form.elements[name]: form.elements.length is the number of controls
+const field = (form, name) => form.querySelector(`[name="${name}"]`);
+
+function selectedConsensus() {
+  return state.data && state.selected !== null ? state.data.consensus.find((c) => c.id === state.selected) : null;
+}
+
+function startEdit(c) {
+  if (!state.edit || state.edit.id !== c.id) state.edit = { id: c.id, box: c.box.slice() };
+  return state.edit;
+}
+
+function setDraft(box, className = null) {
+  const c = selectedConsensus();
+  if (!c) return;
+  const edit = startEdit(c);
+  edit.box = box.slice();
+  edit.box[6] = Math.atan2(Math.sin(edit.box[6]), Math.cos(edit.box[6]));
+  const form = fixForm(c.id);
+  if (form) {
+    form.closest("details")?.setAttribute("open", "");
+    GEOMETRY.forEach((name, k) => { field(form, name).value = edit.box[k].toFixed(4); });
+    if (className && [...field(form, "class_name").options].some((o) => o.value === className)) {
+      field(form, "class_name").value = className;
+    }
+  }
+  root.dataset.editing = c.id;
+  drawBev();
+  if (!drag) draw3d(); // after a drag, once, on release (the 3D view rebuilds its points)
+}
+
+function discardEdit(redraw = true) {
+  const c = state.edit && state.data.consensus.find((x) => x.id === state.edit.id);
+  const form = c && fixForm(c.id);
+  if (form) GEOMETRY.forEach((name, k) => { field(form, name).value = c.box[k].toFixed(4); });
+  state.edit = null;
+  delete root.dataset.editing;
+  if (redraw) { drawBev(); draw3d(); }
+}
+
+// typing in the fix form moves the draft too
+document.querySelectorAll("form.fix-form").forEach((form) => form.addEventListener("input", () => {
+  const id = Number(form.dataset.boxId);
+  const values = GEOMETRY.map((name) => Number(field(form, name).value));
+  if (values.some((v) => !Number.isFinite(v))) return;
+  if (state.selected !== id) select(id);
+  const c = selectedConsensus();
+  if (c) { startEdit(c).box = values; root.dataset.editing = id; drawBev(); draw3d(); }
+}));
+
 // --- interaction -----------------------------------------------------------------------------------
 let drag = null;
-bev.addEventListener("mousedown", (e) => { drag = { x: e.offsetX, y: e.offsetY, moved: false }; bev.classList.add("dragging"); });
+bev.addEventListener("mousedown", (e) => {
+  const c = selectedConsensus();
+  const [wx, wy] = toWorld(e.offsetX, e.offsetY);
+  let kind = "pan";
+  if (c) {
+    const box = state.edit && state.edit.id === c.id ? state.edit.box : c.box;
+    const [hx, hy] = headingHandle(box);
+    if (Math.hypot(e.offsetX - hx, e.offsetY - hy) <= HANDLE_PX) kind = "turn";
+    else if (inside(box, wx, wy) && !e.shiftKey) kind = "move";
+  }
+  drag = { x: e.offsetX, y: e.offsetY, wx, wy, moved: false, kind };
+  bev.classList.add("dragging");
+});
 window.addEventListener("mouseup", (e) => {
   bev.classList.remove("dragging");
+  if (drag && drag.moved && drag.kind !== "pan") draw3d();
   if (drag && !drag.moved && e.target === bev && state.data) {
     const [x, y] = toWorld(e.offsetX, e.offsetY);
-    const hit = state.data.consensus.find((c) => inside(c.box, x, y));
-    select(hit ? hit.id : null);
+    const worker = e.shiftKey && selectedConsensus() && state.data.workers.flatMap((w) => w.boxes).find((b) => inside(b.box, x, y));
+    if (worker) setDraft(worker.box, worker.class);
+    else if (drag.kind === "pan") {
+      const hit = state.data.consensus.find((c) => inside(c.box, x, y));
+      select(hit ? hit.id : null);
+    }
   }
   drag = null;
 });
@@ -130,8 +227,23 @@ bev.addEventListener("mousemove", (e) => {
   if (!drag) return;
   const dx = e.offsetX - drag.x, dy = e.offsetY - drag.y;
   if (Math.abs(dx) + Math.abs(dy) > 2) drag.moved = true;
-  state.view.cy += dx / state.view.scale; state.view.cx += dy / state.view.scale;
-  drag.x = e.offsetX; drag.y = e.offsetY; drawBev();
+  if (!drag.moved) return;
+  const c = selectedConsensus();
+  if (drag.kind !== "pan" && c) {
+    const box = (state.edit && state.edit.id === c.id ? state.edit.box : c.box).slice();
+    const [wx, wy] = toWorld(e.offsetX, e.offsetY);
+    if (drag.kind === "move") { box[0] += wx - drag.wx; box[1] += wy - drag.wy; }
+    else box[6] = Math.atan2(wy - box[1], wx - box[0]);
+    drag.wx = wx; drag.wy = wy;
+    setDraft(box);
+  } else {
+    state.view.cy += dx / state.view.scale; state.view.cx += dy / state.view.scale;
+    drawBev();
+  }
+  drag.x = e.offsetX; drag.y = e.offsetY;
+});
+window.addEventListener("keydown", (e) => {
+  if (e.key === "Escape" && state.edit && !e.target.closest?.("input, select, textarea")) discardEdit();
 });
 bev.addEventListener("wheel", (e) => {
   e.preventDefault();
@@ -187,6 +299,7 @@ function draw3d() {
   if (show("show-reference")) for (const r of state.data.reference) add(boxLines(r.box, 0xff4040));
   if (show("show-workers")) for (const w of state.data.workers) for (const b of w.boxes) add(boxLines(b.box, w.colour));
   if (show("show-consensus")) for (const c of state.data.consensus) add(boxLines(c.box, c.accepted ? 0x59e07a : 0xffffff));
+  if (state.edit) add(boxLines(state.edit.box, 0xffb020));
   three.renderer.render(three.scene, three.camera);
 }
 
@@ -218,5 +331,5 @@ async function main() {
   }
 }
 
-window.saneReview = { state, toScreen, select, drawBev };
+window.saneReview = { state, toScreen, headingHandle, select, drawBev };
 main();

@@ -253,8 +253,79 @@ def test_review_page_draws_the_frame_in_chromium(reviewed, live_server, admin_us
             page.click("#accept-majority")
             page.wait_for_load_state()
             assert "consensus box(es) accepted" in page.content()
+            fixed_to = _fix_by_dragging(page, box)
         finally:
             browser.close()
-    assert ConsensusBox.objects.filter(accepted=True).count() == sum(
-        c["in_result"] for c in QAReport.objects.get(task=task).data["clusters"])
+    in_result = [c["in_result"] for c in QAReport.objects.get(task=task).data["clusters"]]
+    assert ConsensusBox.objects.filter(accepted=True).count() == sum(in_result) + (not in_result[box.cluster])
+    fixed = ConsensusBox.objects.get(pk=box.pk)
+    assert fixed.source == ConsensusBox.Source.REVIEWER and fixed.accepted
+    np.testing.assert_allclose(fixed.as_array(), fixed_to, atol=1e-4)
     assert json.dumps(errors) == "[]"
+
+
+def _fix_by_dragging(page, box) -> list[float]:
+    """Drag the selected box, turn it by its handle, put it back, take a worker's box, move it, save."""
+    page.wait_for_function("document.body.dataset.reviewReady !== undefined", timeout=60000)
+
+    def screen(x, y):
+        canvas = page.locator("#review-bev").bounding_box()
+        border = page.evaluate("[document.getElementById('review-bev').clientLeft, document.getElementById('review-bev').clientTop]")
+        sx, sy = page.evaluate(f"window.saneReview.toScreen({x}, {y})")
+        return canvas["x"] + border[0] + sx, canvas["y"] + border[1] + sy
+
+    def drag(a, b):
+        page.mouse.move(*a)
+        page.mouse.down()
+        page.mouse.move(*b, steps=5)
+        page.mouse.up()
+
+    form = page.locator(f'form.fix-form[data-box-id="{box.pk}"]')
+    value = lambda name: float(form.locator(f'input[name="{name}"]').input_value())  # noqa: E731
+    draft = lambda: page.evaluate("window.saneReview.state.edit && window.saneReview.state.edit.box")  # noqa: E731
+    page.mouse.click(*screen(box.x, box.y))
+    assert page.evaluate("window.saneReview.state.selected") == box.pk
+    centre = screen(box.x, box.y)
+    assert page.evaluate(f"document.elementFromPoint({centre[0]}, {centre[1]}).id") == "review-bev"  # no jump
+    scale = page.evaluate("window.saneReview.state.view.scale")
+
+    # drag: 30 px to the right on screen is 30 / scale metres to the right of the car (-y)
+    drag(centre, (centre[0] + 30, centre[1]))
+    assert value("y") == pytest.approx(box.y - 30 / scale, abs=0.02)
+    assert value("x") == pytest.approx(box.x, abs=0.02) and value("length") == pytest.approx(box.length, abs=1e-4)
+    assert form.locator("xpath=ancestor::details").get_attribute("open") is not None
+
+    # the round handle turns it: drag the handle a quarter turn to the left
+    moved = draft()
+    reach = moved[3] / 2 + 0.8  # the handle stands 0.8 m ahead of the box's front
+    handle = screen(moved[0] + reach * np.cos(moved[6]), moved[1] + reach * np.sin(moved[6]))
+    target = screen(moved[0] + reach * np.cos(moved[6] + np.pi / 2), moved[1] + reach * np.sin(moved[6] + np.pi / 2))
+    drag(handle, target)
+    turned = np.arctan2(np.sin(moved[6] + np.pi / 2), np.cos(moved[6] + np.pi / 2))
+    assert np.cos(value("yaw") - turned) > np.cos(0.02)
+    assert value("y") == pytest.approx(moved[1], abs=1e-3)  # turned in place
+
+    # Esc puts the box back as it was
+    page.keyboard.press("Escape")
+    assert draft() is None and value("y") == pytest.approx(box.y, abs=1e-4)
+
+    # Shift+click on a worker's box takes that box
+    worker_box = page.evaluate("window.saneReview.state.data.workers.flatMap((w) => w.boxes)"
+                               f".find((b) => b.cluster === {box.cluster})")
+    page.keyboard.down("Shift")
+    page.mouse.click(*screen(*worker_box["box"][:2]))
+    page.keyboard.up("Shift")
+    taken = draft()
+    workers = page.evaluate("window.saneReview.state.data.workers.flatMap((w) => w.boxes.map((b) => b.box))")
+    assert any(np.allclose(taken, w, atol=1e-6) for w in workers)
+    assert value("x") == pytest.approx(taken[0], abs=1e-4)
+
+    # move it a little and save the fix
+    at = screen(taken[0], taken[1])
+    drag(at, (at[0], at[1] - 20))  # 20 px up the screen is forward (+x)
+    final = [value(name) for name in ("x", "y", "z", "length", "width", "height", "yaw")]
+    assert final[0] == pytest.approx(taken[0] + 20 / scale, abs=0.02)
+    form.locator('button[type="submit"]').click()
+    page.wait_for_load_state()
+    assert f"box {box.pk} fixed" in page.content()
+    return final
