@@ -2,7 +2,11 @@
 
 ``propose_frame`` is what the precompute job runs per frame: segment, cut the foreground into
 connected clusters, and run the one-click fit on each cluster as if the annotator had clicked it,
-so proposals and one-click boxes are the same boxes. ``link_tracks`` associates the proposals of
+so proposals and one-click boxes are the same boxes. Each proposal is then scored by a learned
+segmenter: the share of its points that the network calls an object. The geometric segmenter finds
+every object but also every wall and bush (it measures best for one-click, which needs recall);
+the learned one tells them apart (``python -m sane.bench proposals``: held-out average precision in
+the README), so the tool shows the proposals that are likely objects. ``link_tracks`` associates the proposals of
 consecutive frames (Hungarian assignment on predicted centre distance, in the world frame when
 poses exist) and fills short gaps by interpolation, so workers start from tracks, not frames.
 """
@@ -10,6 +14,7 @@ poses exist) and fills short gaps by interpolation, so workers start from tracks
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -18,14 +23,21 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from sane.boxes import transform_boxes, wrap_yaw
+from sane.iou import bev_iou_matrix
 from sane.tracking.motion import MotionModel
 
-PROPOSER_VERSION = "2"
+PROPOSER_VERSION = "3"
 CLUSTER_RADIUS = 0.5  # metres: foreground points closer than this belong to one cluster
 MIN_CLUSTER_POINTS = 15
 MAX_PROPOSALS = 200
 MAX_CLUSTER_EXTENT = 25.0  # metres: a foreground cluster wider than any vehicle is a building or hedge
 HEIGHT_SLACK = (0.45, 1.6)  # a proposal's height must lie within these factors of its class's height
+DUPLICATE_IOU = 0.5  # BEV IoU above which a proposal repeats an earlier one
+# The learned segmenter that scores proposals, and the score below which the tool hides one: chosen
+# with ``python -m sane.bench proposals`` on models that never saw the folder they were scored on.
+DEFAULT_SCORER = "ce"
+MIN_SHOWN_SCORE = 0.5
+NO_SCORER = "none"
 
 
 def plausible(box: np.ndarray, class_name: str | None, observed_extent=None) -> bool:
@@ -53,6 +65,8 @@ class FrameProposals:
     point_counts: np.ndarray  # (K,)
     class_ids: np.ndarray  # (N,) int8 per-point segmentation of the frame
     model_name: str = ""
+    scorer_name: str = ""  # what gave the scores ("" when they are the geometric confidence)
+    members: list = field(default_factory=list)  # per proposal, the indices of its points
 
 
 def default_segmenter_name() -> str:
@@ -62,11 +76,30 @@ def default_segmenter_name() -> str:
     return best()
 
 
-def proposer_version() -> str:
+@lru_cache(maxsize=4)
+def get_scorer(name: str = DEFAULT_SCORER):
+    """The learned segmenter that scores proposals (built once per process), or None for "none"."""
+    if name == NO_SCORER:
+        return None
+    from sane.segmentation import get_segmenter
+
+    return get_segmenter(name)
+
+
+def proposer_version(scorer_name: str = DEFAULT_SCORER) -> str:
     from sane.segmentation import get_segmenter
 
     seg = get_segmenter(default_segmenter_name())
-    return f"{seg.name}-{seg.version}+proposals-{PROPOSER_VERSION}"
+    version = f"{seg.name}-{seg.version}+proposals-{PROPOSER_VERSION}"
+    scorer = get_scorer(scorer_name)
+    return version if scorer is None else f"{version}+{scorer.name}-{scorer.version}"
+
+
+def objectness(scorer_result, indices: np.ndarray) -> float:
+    """Share of a proposal's points the scorer calls an object (any foreground class)."""
+    from sane.segmentation import BACKGROUND
+
+    return float(np.mean(scorer_result.class_ids[indices] != BACKGROUND)) if len(indices) else 0.0
 
 
 def foreground_clusters(xyz: np.ndarray, radius: float = CLUSTER_RADIUS, min_points: int = MIN_CLUSTER_POINTS):
@@ -85,16 +118,21 @@ def foreground_clusters(xyz: np.ndarray, radius: float = CLUSTER_RADIUS, min_poi
     return keep
 
 
-def propose_frame(points: np.ndarray, segmenter=None, params=None) -> FrameProposals:
-    """Boxes for every foreground cluster of a frame (the one-click fit at each cluster's centre)."""
+def propose_frame(points: np.ndarray, segmenter=None, params=None, scorer=None) -> FrameProposals:
+    """Boxes for every foreground cluster of a frame (the one-click fit at each cluster's centre).
+
+    ``scorer``: a segmenter whose foreground scores each proposal (``objectness``); None keeps the
+    geometric segmenter's mean confidence as the score.
+    """
     from sane.oneclick import build_context, one_click
     from sane.segmentation import get_segmenter
 
     seg = segmenter or get_segmenter(default_segmenter_name())
     ctx = build_context(points, seg, params)
+    scored = scorer.segment(points) if scorer is not None else None
     fg = np.flatnonzero(ctx.segmentation.foreground)
     claimed = np.zeros(points.shape[0], dtype=bool)
-    boxes, classes, scores, counts = [], [], [], []
+    boxes, classes, scores, counts, members = [], [], [], [], []
     for cluster in foreground_clusters(points[fg, :3]):
         idx = fg[cluster]
         idx = idx[~claimed[idx]]
@@ -111,16 +149,23 @@ def propose_frame(points: np.ndarray, segmenter=None, params=None) -> FramePropo
         claimed[result.indices] = True
         if not plausible(result.box, result.class_name, result.diagnostics.get("observed_extent")):
             continue
+        if boxes and bev_iou_matrix(result.box[None], np.array(boxes)).max() > DUPLICATE_IOU:
+            continue  # a second cluster of an object already proposed (a car's far side, a mirror)
         boxes.append(result.box)
         classes.append(result.class_name or "Car")
         counts.append(len(result.indices))
-        conf = ctx.segmentation.confidence[result.indices]
-        scores.append(float(np.clip(conf.mean() if conf.size else 0.5, 0, 1)))
+        members.append(np.asarray(result.indices, dtype=np.int64))
+        if scored is not None:
+            scores.append(objectness(scored, result.indices))
+        else:
+            conf = ctx.segmentation.confidence[result.indices]
+            scores.append(float(np.clip(conf.mean() if conf.size else 0.5, 0, 1)))
         if len(boxes) >= MAX_PROPOSALS:
             break
     return FrameProposals(
         np.array(boxes, dtype=np.float64).reshape(-1, 7), classes, np.array(scores), np.array(counts, dtype=np.int64),
         ctx.segmentation.class_ids.astype(np.int8), model_name=f"{seg.name}-{seg.version}",
+        scorer_name="" if scorer is None else f"{scorer.name}-{scorer.version}", members=members,
     )
 
 
@@ -132,16 +177,21 @@ class LinkedTracks:
 
 
 def link_tracks(boxes_per_frame, classes_per_frame, poses=None, timestamps=None, gate: float = 2.5,
-                max_gap: int = 2) -> LinkedTracks:
-    """Associate boxes of consecutive frames into tracks; interpolate gaps of up to ``max_gap`` frames."""
+                max_gap: int = 2, scores_per_frame=None) -> LinkedTracks:
+    """Associate boxes of consecutive frames into tracks; interpolate gaps of up to ``max_gap`` frames.
+
+    A box filling a gap scores the lower of its two ends (``scores_per_frame``; 0.5 without them).
+    """
     n_frames = len(boxes_per_frame)
+    if scores_per_frame is None:
+        scores_per_frame = [np.full(len(np.asarray(b).reshape(-1, 7)), 0.5) for b in boxes_per_frame]
     times = np.asarray(timestamps if timestamps is not None else np.arange(n_frames) * 0.1, dtype=np.float64)
     world = [transform_boxes(b, poses[i]) if poses is not None else np.asarray(b, dtype=np.float64).reshape(-1, 7)
              for i, b in enumerate(boxes_per_frame)]
     track_ids = [np.full(len(b), -1, dtype=np.int64) for b in world]
     # live tracks: id -> (last frame, Kalman motion model, class); the tracker's own filter predicts
     live: dict[int, tuple[int, MotionModel, str]] = {}
-    history: dict[int, list[tuple[int, np.ndarray, str]]] = {}
+    history: dict[int, list[tuple[int, np.ndarray, str, float]]] = {}
     next_id = 0
     for t in range(n_frames):
         cur = world[t]
@@ -167,15 +217,15 @@ def link_tracks(boxes_per_frame, classes_per_frame, poses=None, timestamps=None,
                 model = live[key][1]
                 model.update(cur[c], times[t])
             live[key] = (t, model, classes_per_frame[t][c])
-            history.setdefault(key, []).append((t, cur[c].copy(), classes_per_frame[t][c]))
+            history.setdefault(key, []).append((t, cur[c].copy(), classes_per_frame[t][c], float(scores_per_frame[t][c])))
     filled: list[list[tuple]] = [[] for _ in range(n_frames)]
     for key, items in history.items():
-        for (t0, b0, cls), (t1, b1, _) in zip(items, items[1:]):
+        for (t0, b0, cls, s0), (t1, b1, _, s1) in zip(items, items[1:]):
             for t in range(t0 + 1, t1):
                 a = (times[t] - times[t0]) / max(times[t1] - times[t0], 1e-9)
                 box = b0 + a * (b1 - b0)
                 box[6] = wrap_yaw(b0[6] + a * wrap_yaw(b1[6] - b0[6]))
                 if poses is not None:
                     box = transform_boxes(box, np.linalg.inv(poses[t]))[0]
-                filled[t].append((key, box, cls, 0.5))
+                filled[t].append((key, box, cls, min(s0, s1)))
     return LinkedTracks(track_ids, filled, next_id)

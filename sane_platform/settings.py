@@ -202,6 +202,11 @@ SPECTACULAR_SETTINGS = {
 
 # --- engine data ------------------------------------------------------------------------------
 SANE_DATA_DIR = os.environ.get("SANE_DATA_DIR", str(BASE_DIR.parent / "shared" / "data"))
+# The learned segmenter that scores proposals ("" = the engine's default, sane.proposals.DEFAULT_SCORER;
+# "none" keeps the geometric confidence) and the score below which the tool hides a proposal
+# ("" = sane.proposals.MIN_SHOWN_SCORE).
+SANE_PROPOSAL_SCORER = os.environ.get("SANE_PROPOSAL_SCORER", "").strip()
+SANE_PROPOSAL_MIN_SCORE = os.environ.get("SANE_PROPOSAL_MIN_SCORE", "").strip()
 
 # --- security (production) --------------------------------------------------------------------
 if PRODUCTION:

@@ -14,6 +14,7 @@ import sys
 BENCHMARKS = {
     "iou": "sane.bench.iou",
     "oneclick": "sane.bench.oneclick",
+    "proposals": "sane.bench.proposals",
     "segmentation": "sane.bench.segmentation",
     "tracking": "sane.bench.tracking",
 }

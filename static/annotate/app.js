@@ -496,13 +496,15 @@ export class App {
     if (index === this.frame) this.renderProposals();
   }
 
-  // Proposals worth a look: enough points, not under a box already, the nearest few first (the
-  // automatic ones include walls and bushes; a screen full of grey boxes helps nobody).
+  // Proposals worth a look: likely objects (a learned model scored them: walls and bushes score
+  // low), with enough points, not under a box already, the nearest few first.
   visibleProposals() {
     if (!this.settings.show_proposals || !this.features.has("proposals")) return [];
     const list = this.proposals.get(this.frame) || [];
     const boxes = this.store.live(this.frame);
-    return list.filter((p) => p.point_count >= PROPOSAL_MIN_POINTS && !boxes.some((b) => footprintsOverlap(b.box, p.box)))
+    const minScore = this.settings.show_unlikely_proposals ? 0 : (this.info.proposal_min_score ?? 0);
+    return list.filter((p) => p.score >= minScore && p.point_count >= PROPOSAL_MIN_POINTS
+      && !boxes.some((b) => footprintsOverlap(b.box, p.box)))
       .sort((a, b) => Math.hypot(a.box[0], a.box[1]) - Math.hypot(b.box[0], b.box[1]))
       .slice(0, PROPOSAL_MAX_SHOWN);
   }
@@ -672,6 +674,8 @@ export class App {
     $("set-size").value = s.point_size; $("out-size").textContent = s.point_size;
     $("set-color").value = s.color_mode;
     $("set-proposals").checked = s.show_proposals;
+    $("set-unlikely").checked = !!s.show_unlikely_proposals;
+    $("set-unlikely").disabled = !(this.info.proposal_min_score > 0); // nothing is hidden otherwise
     $("set-tracker").disabled = !this.features.has("tracking");
   }
 
@@ -845,6 +849,7 @@ export class App {
     $("set-size").oninput = (e) => this.changeSettings({ point_size: Number(e.target.value) });
     $("set-color").onchange = (e) => this.changeSettings({ color_mode: e.target.value });
     $("set-proposals").onchange = (e) => this.changeSettings({ show_proposals: e.target.checked });
+    $("set-unlikely").onchange = (e) => this.changeSettings({ show_unlikely_proposals: e.target.checked });
     $("sel-class").onchange = (e) => { const s = this.selected(); if (s) { this.lastClass = e.target.value; this.edit(s.uid, { class_name: e.target.value }, `class ${e.target.value}`); } e.target.blur(); };
     $("sel-track").onchange = (e) => {
       const s = this.selected();

@@ -498,7 +498,7 @@ def default_settings(assignment: Assignment) -> dict:
     radius = float(project.oneclick_params.get("radius", OneClickParams().radius)) if project.oneclick_params else \
         OneClickParams().radius
     return {"oneclick_radius": radius, "tracker": project.default_tracker or "guided", "point_size": 2.0,
-            "color_mode": "height", "show_proposals": True}
+            "color_mode": "height", "show_proposals": True, "show_unlikely_proposals": False}
 
 
 SETTING_RULES = {
@@ -507,6 +507,7 @@ SETTING_RULES = {
     "tracker": (str, TRACKERS, None),
     "color_mode": (str, ("height", "intensity"), None),
     "show_proposals": (bool, None, None),
+    "show_unlikely_proposals": (bool, None, None),
 }
 
 

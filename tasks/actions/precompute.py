@@ -11,6 +11,7 @@ import gzip
 import time
 
 import numpy as np
+from django.core.exceptions import ImproperlyConfigured
 from django.db import IntegrityError, transaction
 from django.db.models import F
 
@@ -21,11 +22,35 @@ FRAME_STEP = "frame"
 TRACKS_STEP = "tracks"
 
 
+def scorer_name() -> str:
+    """The segmenter that scores proposals (settings.SANE_PROPOSAL_SCORER, else the engine's)."""
+    from django.conf import settings
+
+    from sane import proposals
+
+    return getattr(settings, "SANE_PROPOSAL_SCORER", "") or proposals.DEFAULT_SCORER
+
+
+def min_shown_score() -> float:
+    """The score below which the tool hides a proposal; 0 when nothing learned scored them."""
+    from django.conf import settings
+
+    from sane import proposals
+
+    if scorer_name() == proposals.NO_SCORER:
+        return 0.0
+    raw = getattr(settings, "SANE_PROPOSAL_MIN_SCORE", "")
+    try:
+        return float(raw) if raw not in ("", None) else proposals.MIN_SHOWN_SCORE
+    except ValueError:
+        raise ImproperlyConfigured(f"SANE_PROPOSAL_MIN_SCORE must be a number, not {raw!r}") from None
+
+
 def model_version() -> str:
     """Names the engine pieces that produce proposals; a new version recomputes everything."""
     from sane import proposals
 
-    return proposals.proposer_version()
+    return proposals.proposer_version(scorer_name())
 
 
 def mark_scene(scene_id: int, status: str, message: str = "", progress: float | None = None) -> None:
@@ -50,7 +75,7 @@ def precompute_frame(frame_id: int, version: str) -> dict:
 
     started = time.perf_counter()
     points = load_frame_points(frame)
-    result = proposals.propose_frame(points)
+    result = proposals.propose_frame(points, scorer=proposals.get_scorer(scorer_name()))
     seg_blob = gzip.compress(result.class_ids.astype(np.int8).tobytes(), mtime=0)
     seg_name = save_file(f"segmentation/scene-{frame.scene_id}/{frame.index:06d}.seg.gz", seg_blob)
     try:
@@ -58,7 +83,8 @@ def precompute_frame(frame_id: int, version: str) -> dict:
             Proposal.objects.filter(frame=frame, kind=Proposal.Kind.AUTO, model_version=version).delete()
             Proposal.objects.bulk_create([
                 Proposal(frame=frame, kind=Proposal.Kind.AUTO, ordinal=i, class_name=cls, score=float(score),
-                         point_count=int(count), model_name=result.model_name, model_version=version,
+                         point_count=int(count), model_version=version,
+                         model_name=result.model_name + (f" scored by {result.scorer_name}" if result.scorer_name else ""),
                          **Proposal.geometry_kwargs(box))
                 for i, (box, cls, score, count) in enumerate(
                     zip(result.boxes, result.classes, result.scores, result.point_counts))
@@ -88,9 +114,10 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
                                   .order_by("ordinal")))
     boxes = [np.array([r.as_array() for r in rows]).reshape(-1, 7) for rows in rows_by_frame]
     classes = [[r.class_name for r in rows] for rows in rows_by_frame]
+    scores = [np.array([r.score for r in rows], dtype=np.float64) for rows in rows_by_frame]
     poses = [f.pose_array() for f in frames] if scene.has_poses else None
     times = [f.timestamp if f.timestamp is not None else 0.1 * f.index for f in frames]
-    linked = proposals.link_tracks(boxes, classes, poses=poses, timestamps=times)
+    linked = proposals.link_tracks(boxes, classes, poses=poses, timestamps=times, scores_per_frame=scores)
     try:
         with transaction.atomic():
             Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACKED, model_version=version).delete()

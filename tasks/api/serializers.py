@@ -88,6 +88,8 @@ class SettingsSerializer(serializers.Serializer):
                                         max_value=SETTING_RULES["point_size"][2])
     color_mode = serializers.ChoiceField(choices=SETTING_RULES["color_mode"][1], required=False)
     show_proposals = serializers.BooleanField(required=False)
+    show_unlikely_proposals = serializers.BooleanField(
+        required=False, help_text="also show the proposals scoring below proposal_min_score (walls, bushes, far objects)")
 
 
 class AssignmentSerializer(serializers.Serializer):
@@ -102,6 +104,8 @@ class AssignmentSerializer(serializers.Serializer):
     ontology = serializers.ListField(child=serializers.CharField())
     tool_config = serializers.CharField()
     features = serializers.ListField(child=serializers.ChoiceField(choices=FEATURES))
+    proposal_min_score = serializers.FloatField(
+        help_text="the tool hides proposals scoring below this (their share of points a learned model calls an object)")
     settings = SettingsSerializer()
     visited_frames = serializers.ListField(child=serializers.IntegerField())
     last_frame = serializers.IntegerField(allow_null=True)

@@ -19,6 +19,7 @@ from rest_framework.views import APIView
 
 from sane.errors import InputError
 from tasks.actions import annotation as act
+from tasks.actions import precompute
 from tasks.actions.frames import ensure_payload
 from tasks.api import serializers as s
 from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
@@ -69,6 +70,7 @@ def assignment_payload(request, assignment) -> dict:
         "ontology": list(assignment.task.scene.project.ontology or []),
         "tool_config": assignment.tool_config,
         "features": act.tool_features(assignment),
+        "proposal_min_score": precompute.min_shown_score(),
         "settings": act.tool_settings(assignment),
         "visited_frames": list(assignment.visited_frames or []),
         "last_frame": assignment.last_frame,

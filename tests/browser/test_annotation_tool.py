@@ -250,6 +250,8 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     page.keyboard.press("Escape")
     # precomputed proposals show as grey boxes; they load after the first frame renders
     page.wait_for_function("saneTool.state().proposals.length > 0", timeout=30_000)
+    min_score = state(page)["proposalMinScore"]
+    assert min_score > 0 and all(p["score"] >= min_score for p in state(page)["proposals"])  # walls stay hidden
 
     def project(view, p):
         return page.evaluate("([v, p]) => saneTool.project(v, p[0], p[1], p[2])", [view, list(map(float, p))])
@@ -321,6 +323,7 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     boxes = state(page)["boxes"]
     assert len(boxes) == 2 and any(b["source"] == "proposal" for b in boxes)
     shown = {q["id"] for q in state(page)["proposals"]}
+    assert shown  # the other car
     page.keyboard.press("Shift+P")
     assert len(state(page)["boxes"]) == 2 + len(shown)
     assert not shown & {q["id"] for q in state(page)["proposals"]}
@@ -330,15 +333,20 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     page.keyboard.press("Tab")
     assert state(page)["selected"]
 
-    # settings: the point size is kept for this worker
+    # settings: the point size is kept for this worker; the unlikely proposals can be shown too
+    likely = len(state(page)["proposals"])
     page.keyboard.press("o")
     page.locator("#set-size").fill("4")
+    page.locator("#set-unlikely").check()
     page.keyboard.press("Escape")
+    assert len(state(page)["proposals"]) > likely
+    assert any(p["score"] < min_score for p in state(page)["proposals"])
     wait_saved(page)
     page.wait_for_function("saneTool.app.unsavedSettings === null || saneTool.app.unsavedSettings === undefined")
     from tasks.models import ToolSettings
 
-    assert ToolSettings.objects.get(worker=assignment.worker).data["point_size"] == 4
+    kept = ToolSettings.objects.get(worker=assignment.worker).data
+    assert kept["point_size"] == 4 and kept["show_unlikely_proposals"] is True
     stored = live_boxes(assignment)
     assert len(stored) == 2
     for b in state(page)["boxes"]:

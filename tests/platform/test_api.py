@@ -17,7 +17,7 @@ from sane.iou import bev_iou
 from sane.payload import decode_payload
 from tasks.actions import annotation as act
 from tasks.actions.frames import load_frame_points
-from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, ReferenceBox, Scene
+from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, Proposal, ReferenceBox, Scene
 from tests.platform.fixtures import media_dir  # noqa: F401
 from workers.models import Worker
 
@@ -259,6 +259,17 @@ def test_proposals_come_from_precompute(scene):
     c = worker_client(a)
     proposals = c.get(api(a, "frames/0/proposals/")).json()
     assert proposals and {"id", "kind", "class_name", "score", "box"} <= set(proposals[0])
+    # a learned model scored them: the real cars are likely objects, most of the rest are not
+    min_score = c.get(api(a)).json()["proposal_min_score"]
+    assert min_score == precompute.min_shown_score() > 0
+    from sane.iou import bev_iou_matrix
+
+    refs = np.array([r.as_array() for r in ReferenceBox.objects.filter(frame__index=0, frame__scene=scene)])
+    best = bev_iou_matrix(np.array([p["box"] for p in proposals]), refs).max(axis=1)
+    scores = np.array([p["score"] for p in proposals])
+    assert (best > 0.5).any() and np.all(scores[best > 0.5] >= min_score)
+    assert np.mean(scores[best == 0] < min_score) > 0.8
+    assert "scored by" in Proposal.objects.filter(frame__scene=scene).first().model_name
     # the stored segmentation feeds one-click
     frame, ref = first_car(scene)
     frame.refresh_from_db()

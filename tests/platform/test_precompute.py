@@ -47,6 +47,30 @@ def test_frame_job_twice_is_a_no_op(media_dir):
     assert Proposal.objects.count() == n
 
 
+@pytest.mark.django_db
+def test_the_scorer_is_part_of_the_version_and_can_be_switched_off(media_dir, settings):
+    from django.core.exceptions import ImproperlyConfigured
+
+    from sane import proposals
+
+    scored = precompute.model_version()
+    assert precompute.scorer_name() == proposals.DEFAULT_SCORER and f"+{proposals.DEFAULT_SCORER}-" in scored
+    assert precompute.min_shown_score() == proposals.MIN_SHOWN_SCORE
+    settings.SANE_PROPOSAL_MIN_SCORE = "0.55"
+    assert precompute.min_shown_score() == 0.55
+    settings.SANE_PROPOSAL_MIN_SCORE = "high"
+    with pytest.raises(ImproperlyConfigured, match="SANE_PROPOSAL_MIN_SCORE"):
+        precompute.min_shown_score()
+    settings.SANE_PROPOSAL_SCORER = "none"  # geometric confidence: nothing is hidden
+    assert precompute.min_shown_score() == 0.0
+    plain = precompute.model_version()
+    assert plain != scored and "+" + proposals.DEFAULT_SCORER not in plain
+    scene = _import_synthetic(1)
+    precompute.precompute_frame(scene.frames.get().pk, plain)
+    row = Proposal.objects.filter(frame__scene=scene).first()
+    assert row.model_version == plain and "scored by" not in row.model_name
+
+
 def _worker_env(media_dir):
     return {"DATABASE_URL": worker_database_url(), "MEDIA_ROOT": str(media_dir), "CELERY_VISIBILITY_TIMEOUT": "8"}
 
