@@ -88,11 +88,11 @@ def get_scorer(name: str = DEFAULT_SCORER):
 
 def proposer_version(scorer_name: str = DEFAULT_SCORER) -> str:
     from sane.segmentation import get_segmenter
+    from sane.segmentation.base import segmenter_version
 
     seg = get_segmenter(default_segmenter_name())
     version = f"{seg.name}-{seg.version}+proposals-{PROPOSER_VERSION}"
-    scorer = get_scorer(scorer_name)
-    return version if scorer is None else f"{version}+{scorer.name}-{scorer.version}"
+    return version if scorer_name == NO_SCORER else f"{version}+{segmenter_version(scorer_name)}"
 
 
 def objectness(scorer_result, indices: np.ndarray) -> float:

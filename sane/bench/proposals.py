@@ -25,6 +25,7 @@ import numpy as np
 from sane.bench.protocol import scored_objects
 from sane.iou import bev_iou_matrix
 from sane.proposals import MIN_SHOWN_SCORE, NO_SCORER, objectness, propose_frame
+from sane.segmentation.targets import in_image_regions
 
 SHOWN_MIN_POINTS = 40  # the annotation tool's rule (static/annotate/app.js PROPOSAL_MIN_POINTS)
 SWEEP = (0.05, 0.1, 0.2, 0.3, 0.5)  # other thresholds reported, to pick one on a held-out folder
@@ -47,11 +48,8 @@ def evaluable(frame, boxes: np.ndarray, counts: np.ndarray, min_points: int) -> 
         return keep
     centres = boxes[:, :3]
     keep &= frame.calib.in_image(centres)
-    dc = np.asarray(frame.labels.dontcare, dtype=np.float64).reshape(-1, 4)
-    if len(dc):
-        uv, _ = frame.calib.project(centres)
-        u, v = uv[:, 0:1], uv[:, 1:2]
-        keep &= ~((u >= dc[:, 0]) & (u <= dc[:, 2]) & (v >= dc[:, 1]) & (v <= dc[:, 3])).any(axis=1)
+    if len(frame.labels.dontcare):
+        keep &= ~in_image_regions(frame.calib.project(centres)[0], frame.labels.dontcare)
     return keep
 
 
@@ -59,7 +57,7 @@ def evaluate_proposals(scenes, scorers: dict, min_score: float = MIN_SHOWN_SCORE
                        min_points: int = SHOWN_MIN_POINTS) -> dict:
     """The benchmark's result for already built scorers {name: Segmenter or None (geometric)}."""
     per = {name: {"scores": [], "seconds": []} for name in scorers}
-    truth_all, obj_ious, n_frames, n_objects, ceiling = [], [], [], 0, 0
+    truth_all, obj_ious, n_objects, ceiling = [], [], 0, 0
     for scene in scenes:
         for frame in scene.frames:
             points = frame.points
@@ -80,7 +78,6 @@ def evaluate_proposals(scenes, scorers: dict, min_score: float = MIN_SHOWN_SCORE
             ceiling += int((obj_iou >= 0.5).any(axis=0).sum()) if obj_iou.size else 0
             truth_all.append(truth)
             obj_ious.append(obj_iou)
-            n_frames.append(frame.frame_id)
             members = [m for m, k in zip(prop.members, mask) if k]
             for name, scorer in scorers.items():
                 if scorer is None:
@@ -93,7 +90,7 @@ def evaluate_proposals(scenes, scorers: dict, min_score: float = MIN_SHOWN_SCORE
                 per[name]["scores"].append(s)
             frame.drop_points()
     truth = np.concatenate(truth_all) if truth_all else np.zeros(0, dtype=bool)
-    out = {"frames": len(n_frames), "proposals_evaluated": int(truth.size), "true_proposals": int(truth.sum()),
+    out = {"frames": len(truth_all), "proposals_evaluated": int(truth.size), "true_proposals": int(truth.sum()),
            "objects": n_objects, "object_recall_50_ceiling": round(_ratio(ceiling, n_objects), 4),
            "min_score": min_score, "match_iou": match_iou, "min_points": min_points, "scorers": {}}
     for name, acc in per.items():

@@ -6,7 +6,9 @@ baseline are swapped by name.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import numpy as np
@@ -81,3 +83,27 @@ DEFAULT_SEGMENTER = "geometric"
 
 def default_segmenter_name() -> str:
     return DEFAULT_SEGMENTER
+
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+LEARNED_SEGMENTERS = ("ce", "denoise")  # each has a shipped model file in MODELS_DIR
+
+
+def default_model_path(loss: str) -> Path:
+    """The shipped model of a loss ('ce' or 'denoise')."""
+    return MODELS_DIR / f"segmenter-{loss}.pt"
+
+
+def segmenter_version(name: str) -> str:
+    """A segmenter's version without building it: a learned one is named by its model file's bytes,
+    so a web process that only needs the version (to key a precompute) never imports torch."""
+    if name not in LEARNED_SEGMENTERS:
+        return get_segmenter(name).version
+    path = default_model_path(name)
+    try:
+        digest = hashlib.sha1(path.read_bytes()).hexdigest()[:12]
+    except OSError as exc:
+        from sane.errors import ModelError
+
+        raise ModelError(f"cannot read the {name} model file {path}: {exc}") from exc
+    return f"{name}-{digest}"

@@ -11,24 +11,17 @@ from __future__ import annotations
 
 import io
 import os
-from pathlib import Path
 
 import torch
 
 from sane.errors import ModelError
-from sane.segmentation.base import CLASS_NAMES
+from sane.segmentation.base import CLASS_NAMES, MODELS_DIR, default_model_path  # noqa: F401 - re-exported
 from sane.segmentation.features import FEATURE_NAMES, NORMALISATION, ROWS
 from sane.segmentation.network import RangeUNet
 
 FORMAT = "sane-segmenter"
 FORMAT_VERSION = 1
 CLASSES = [CLASS_NAMES[i] for i in sorted(CLASS_NAMES)]
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-
-
-def default_model_path(loss: str) -> Path:
-    """The shipped model of a loss ('ce' or 'denoise')."""
-    return MODELS_DIR / f"segmenter-{loss}.pt"
 
 
 def save_model(path, net: RangeUNet, *, cols: int, loss: str, params: dict | None, meta: dict,

@@ -78,11 +78,15 @@ def point_targets(
         in_img = calib.in_image(xyz)
         target[~in_img] = IGNORE
         if dontcare is not None and len(dontcare):
-            dc = np.asarray(dontcare, dtype=np.float64).reshape(-1, 4)
-            u, v = uv[:, 0:1], uv[:, 1:2]
-            in_dc = ((u >= dc[:, 0]) & (u <= dc[:, 2]) & (v >= dc[:, 1]) & (v <= dc[:, 3])).any(axis=1)
-            target[in_dc & in_img & ~painted] = IGNORE
+            target[in_image_regions(uv, dontcare) & in_img & ~painted] = IGNORE
     return target
+
+
+def in_image_regions(uv: np.ndarray, regions) -> np.ndarray:
+    """(N,) mask of image positions inside any of the (K, 4) [u0, v0, u1, v1] regions (DontCare)."""
+    r = np.asarray(regions, dtype=np.float64).reshape(-1, 4)
+    u, v = uv[:, 0:1], uv[:, 1:2]
+    return ((u >= r[:, 0]) & (u <= r[:, 2]) & (v >= r[:, 1]) & (v <= r[:, 3])).any(axis=1)
 
 
 def frame_targets(frame) -> np.ndarray:
@@ -91,4 +95,4 @@ def frame_targets(frame) -> np.ndarray:
     return point_targets(frame.points, lab.boxes, lab.classes, frame.calib, lab.dontcare)
 
 
-__all__ = ["IGNORE", "box_class_ids", "point_targets", "frame_targets"]
+__all__ = ["IGNORE", "box_class_ids", "point_targets", "frame_targets", "in_image_regions"]

@@ -153,3 +153,14 @@ def test_proposals_benchmark_ranks_by_the_scorer():
     # average precision by hand: ranked T F T -> (1/1 + 2/3) / 2
     assert average_precision(np.array([0.9, 0.8, 0.7]), np.array([True, False, True])) == (1 + 2 / 3) / 2
     assert average_precision(np.array([0.1]), np.array([False])) == 0.0
+
+
+def test_naming_the_proposer_version_never_imports_torch():
+    """The web process keys a precompute by this version; it must not load the network to do so."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from sane.proposals import proposer_version; "
+            "v = proposer_version('ce'); assert '+ce-' in v, v; print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
