@@ -4,7 +4,7 @@ Why this shape: several workers annotate the same frames; nothing says which of 
 their boxes are first grouped into *clusters* (one per object and frame) and a robust *consensus*
 box is taken from each cluster. Workers are then scored two ways, the paper's way (BEV IoU with
 IoU = 0 left out of the mean and STD, recall at IoU >= 0.5 over every object, via
-``sane.bench.protocol.summarize_ious``): against the consensus (agreement) and, on gold frames,
+``sane.metrics.summarize_ious``): against the consensus (agreement) and, on gold frames,
 against reference boxes.
 
 - Matching two box sets on a frame is a Hungarian assignment on BEV IoU (``match_boxes``).
@@ -30,7 +30,7 @@ from typing import Hashable, Iterable, Mapping, Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from sane.bench.protocol import summarize_ious
+from sane.metrics import summarize_ious
 from sane.boxes import as_boxes, wrap_yaw
 from sane.errors import InputError
 from sane.iou import bev_iou_matrix, bev_iou_paired

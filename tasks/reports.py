@@ -2,7 +2,7 @@
 
 Figures are pooled over the latest QA report of every task, the paper's way: the per-object IoUs
 of all workers of a group are put together, then summarised by the shared rule (mean and STD over
-IoU > 0, recall at 0.5 over every object, ``sane.bench.protocol.summarize_ious``); time per object
+IoU > 0, recall at 0.5 over every object, ``sane.metrics.summarize_ious``); time per object
 is the group's seconds over its objects. "Gold" figures compare workers with the reference boxes
 of gold frames; "agreement" figures compare them with the consensus.
 
@@ -21,7 +21,7 @@ from html import escape
 import numpy as np
 from django.utils import timezone
 
-from sane.bench.protocol import summarize_ious
+from sane.metrics import summarize_ious
 from sane.qa import quality
 from tasks.models import AnnotationTask, Project
 from tasks.qa import latest_report

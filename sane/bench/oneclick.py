@@ -1,7 +1,7 @@
 """``python -m sane.bench oneclick --data DIR``: one-click accuracy and latency on real frames.
 
 Every frame of every scene of DIR: build the frame context once (timed apart), click every scored
-object at the protocol's simulated click (``sane.bench.protocol``), score the box by BEV IoU, and
+object at the protocol's simulated click (``sane.metrics``), score the box by BEV IoU, and
 time scikit-learn's DBSCAN (SAnE/Latte's eps=0.45, min_samples=30) on the bird's-eye foreground of
 the whole frame: the per-click cost the paper replaced, measured in the same run on the same
 points. ``evaluate_oneclick`` is reused by the segmentation benchmark with other segmenters.
@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from sane.bench.protocol import (
+from sane.metrics import (
     per_class_summary,
     percentile_ms,
     scored_objects,

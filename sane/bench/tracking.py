@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from sane.bench.protocol import per_class_summary, summarize_ious
+from sane.metrics import per_class_summary, summarize_ious
 from sane.boxes import points_in_boxes
 from sane.errors import InputError
 from sane.iou import bev_iou_paired

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from sane.bench.protocol import scored_objects, simulated_click
+from sane.metrics import scored_objects, simulated_click
 from sane.errors import InputError
 from sane.ground import GroundModel
 from sane.iou import bev_iou

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from django.core.management import call_command
 
-from sane.bench.protocol import summarize_ious
+from sane.metrics import summarize_ious
 from sane.qa import aggregate
 from tasks.actions.qa import accept_boxes, run_task_qa
 from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox, Scene

@@ -1,4 +1,4 @@
-"""The evaluation protocol shared by every benchmark (DESIGN.md, "Evaluation protocol").
+"""The evaluation protocol shared by the benchmarks, QA and reports (docs/architecture.md, "Evaluation protocol").
 
 Kept in one place so one-click, segmentation and tracking score objects the same way the paper did:
 BEV IoU, mean and STD over IoU > 0, recall at 0.5 and 0.7 over all scored objects.
