@@ -38,6 +38,12 @@ test: setup
 	$(PY) -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing" >&2; exit 1; fi; exit $$rc
 
+# Lint (ruff) and the import contracts of pyproject.toml (engine apart from Django, the work apart
+# from the crowd, no app importing the project wiring, no import loops). CI runs it before the tests.
+check: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports
+
 bench: setup
 	$(PY) -m sane.bench iou
 
