@@ -7,7 +7,7 @@ HOST   ?= 127.0.0.1
 PORT   ?= 8000
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test check bench clean
+.PHONY: setup demo test check bench clean screenshots
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -46,6 +46,12 @@ check: setup
 
 bench: setup
 	$(PY) -m sane.bench iou
+
+# The README's screenshots (docs/screenshots/*.png): the browser test of one worker's session on the
+# real KITTI sequence, its screenshots pointed there (a plain test run writes them to a temporary folder).
+screenshots: setup
+	bash scripts/ensure-chromium.sh
+	$(PY) scripts/screenshots.py
 
 clean:
 	rm -rf $(VENV) node_modules var staticfiles .pytest_cache

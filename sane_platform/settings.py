@@ -71,6 +71,7 @@ INSTALLED_APPS = [
     "django.contrib.staticfiles",
     "rest_framework",
     "drf_spectacular",
+    "drf_spectacular_sidecar",  # Swagger UI and Redoc served from /static/, pinned in pyproject (no CDN)
     "django_celery_results",
     "tasks",
     "workers",
@@ -198,6 +199,12 @@ SPECTACULAR_SETTINGS = {
     "TITLE": "SAnE platform API",
     "DESCRIPTION": "LiDAR 3D box annotation: scenes, frames, one-click, tracking, QA.",
     "VERSION": "0.1.0",
+    # the docs pages load Swagger UI / Redoc from drf-spectacular-sidecar's static files, not a CDN
+    "SWAGGER_UI_DIST": "SIDECAR",
+    "SWAGGER_UI_FAVICON_HREF": "SIDECAR",
+    "REDOC_DIST": "SIDECAR",
+    # no online validator badge: Swagger UI would send the schema URL to validator.swagger.io
+    "SWAGGER_UI_SETTINGS": {"deepLinking": True, "validatorUrl": None},
 }
 
 # --- engine data ------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ def healthz(request):
             cursor.execute("SELECT 1")
         status["database"] = "ok"
         code = 200
-    except Exception as exc:  # any database failure is a failed health check
+    except Exception as exc:  # noqa: BLE001 - any database failure is a failed health check
         status["database"] = f"error: {exc.__class__.__name__}"
         code = 503
     return JsonResponse(status, status=code)

@@ -148,7 +148,7 @@ class ReferenceBoxAdmin(ReadOnlyAdmin):
 class AssignmentInline(admin.TabularInline):
     model = Assignment
     extra = 0
-    fields = ("worker", "user", "status", "started_at", "submitted_at")
+    fields = ("annotator", "user", "status", "started_at", "submitted_at")
     readonly_fields = ("started_at", "submitted_at")
 
 
@@ -162,9 +162,9 @@ class AnnotationTaskAdmin(admin.ModelAdmin):
 
 @admin.register(Assignment)
 class AssignmentAdmin(admin.ModelAdmin):
-    list_display = ("task", "worker", "user", "status", "tool_config", "started_at", "submitted_at")
+    list_display = ("task", "annotator", "user", "status", "tool_config", "started_at", "submitted_at")
     list_filter = ("status", "tool_config", "task__scene__project")
-    search_fields = ("worker__external_id", "user__username", "token")
+    search_fields = ("annotator__label", "user__username", "token")
     readonly_fields = ("token",)
 
 

@@ -202,6 +202,27 @@ class AnnotationTask(models.Model):
         return f"{self.scene.name} frames {self.frame_start}-{self.frame_end}"
 
 
+class Annotator(models.Model):
+    """Who annotated, as the work knows it: an outside (crowd) annotator.
+
+    The work owns this identity so it can weigh, name and refuse annotators without knowing the
+    crowd: the crowd app's ``Worker`` points here, and the crowd's trust policy moves ``trust``
+    after each QA report. Staff annotators are auth users (``Assignment.user``) and need no row.
+    """
+
+    label = models.CharField(max_length=200, help_text="name shown in QA reports and on the review page")
+    trust = models.FloatField(default=0.5, help_text="0..1: weight of this annotator's boxes in the consensus")
+    blocked = models.BooleanField(default=False, help_text="may not open or change any assignment")
+    blocked_reason = models.CharField(max_length=500, blank=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["label", "pk"]
+
+    def __str__(self) -> str:
+        return self.label or f"annotator {self.pk}"
+
+
 def new_token() -> str:
     return secrets.token_urlsafe(24)
 
@@ -218,10 +239,10 @@ class Assignment(models.Model):
         EXPIRED = "expired", "expired"
 
     task = models.ForeignKey(AnnotationTask, on_delete=models.CASCADE, related_name="assignments")
-    worker = models.ForeignKey("workers.Worker", on_delete=models.PROTECT, null=True, blank=True,
-                               related_name="assignments")
+    annotator = models.ForeignKey(Annotator, on_delete=models.PROTECT, null=True, blank=True,
+                                  related_name="assignments", help_text="outside (crowd) annotator")
     user = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, null=True, blank=True,
-                             related_name="assignments", help_text="staff annotator (instead of a crowd worker)")
+                             related_name="assignments", help_text="staff annotator (instead of a crowd annotator)")
     token = models.CharField(max_length=64, unique=True, default=new_token)
     status = models.CharField(max_length=20, choices=Status.choices, default=Status.ASSIGNED)
     tool_config = models.CharField(max_length=50, default="all", help_text="tool features enabled (for Table 1)")
@@ -295,11 +316,11 @@ class AnnotationEvent(models.Model):
 class ToolSettings(models.Model):
     """An annotator's tool settings (one-click radius, tracker, point size...), kept across assignments.
 
-    Owned by the crowd worker, else by the staff user, else by the assignment itself.
+    Owned by the outside annotator, else by the staff user, else by the assignment itself.
     """
 
-    worker = models.OneToOneField("workers.Worker", on_delete=models.CASCADE, null=True, blank=True,
-                                  related_name="tool_settings")
+    annotator = models.OneToOneField(Annotator, on_delete=models.CASCADE, null=True, blank=True,
+                                     related_name="tool_settings")
     user = models.OneToOneField(settings.AUTH_USER_MODEL, on_delete=models.CASCADE, null=True, blank=True,
                                 related_name="tool_settings")
     assignment = models.OneToOneField(Assignment, on_delete=models.CASCADE, null=True, blank=True,

@@ -9,20 +9,15 @@ The reference is the ReferenceBox rows of the task's gold frames. Frames are nam
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 
-import numpy as np
-
 from sane.qa import QA_VERSION, Annotation, QAParams, QAResult, aggregate, quality
-from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox
+from tasks.models import AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox
+from tasks.timing import annotation_time
 
 QA_PARAMS = QAParams()
-# Staff annotators (no Worker row) weigh in the consensus as a fairly trusted worker.
+# Staff annotators (no Annotator row) weigh in the consensus as a fairly trusted worker.
 STAFF_TRUST = 0.8
-# A pause between two events longer than this is idle time: it counts as this much, not more
-# (the annotation tool's IDLE_AFTER_S).
-IDLE_GAP_S = 30.0
 DONE = (Assignment.Status.SUBMITTED, Assignment.Status.APPROVED, Assignment.Status.REJECTED)
 OPEN = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS)
 
@@ -33,7 +28,7 @@ def worker_key(assignment: Assignment) -> str:
 
 def qa_assignments(task: AnnotationTask) -> list[Assignment]:
     """The task's submitted assignments (approved and rejected ones were submitted too)."""
-    return list(task.assignments.filter(status__in=DONE).select_related("worker", "user").order_by("pk"))
+    return list(task.assignments.filter(status__in=DONE).select_related("annotator", "user").order_by("pk"))
 
 
 def is_complete(task: AnnotationTask) -> bool:
@@ -44,28 +39,28 @@ def is_complete(task: AnnotationTask) -> bool:
 
 def group_of(assignment: Assignment) -> str:
     """Table 1's worker group: skilled staff annotators or crowd workers."""
-    return "skilled" if assignment.user_id and not assignment.worker_id else "crowd"
+    return "skilled" if assignment.user_id and not assignment.annotator_id else "crowd"
 
 
 def worker_label(assignment: Assignment) -> str:
-    if assignment.worker_id:
-        return str(assignment.worker)
+    if assignment.annotator_id:
+        return str(assignment.annotator)
     if assignment.user_id:
         return assignment.user.get_username()
     return f"assignment {assignment.pk}"
 
 
 def person_key(assignment: Assignment) -> str:
-    """Who did it, across tasks: the Worker row or the staff user."""
-    if assignment.worker_id:
-        return f"worker:{assignment.worker_id}"
+    """Who did it, across tasks: the annotator or the staff user."""
+    if assignment.annotator_id:
+        return f"annotator:{assignment.annotator_id}"
     if assignment.user_id:
         return f"user:{assignment.user_id}"
     return f"assignment:{assignment.pk}"
 
 
 def trust_of(assignment: Assignment) -> float:
-    return float(assignment.worker.trust_score) if assignment.worker_id else STAFF_TRUST
+    return float(assignment.annotator.trust) if assignment.annotator_id else STAFF_TRUST
 
 
 def task_boxes(task: AnnotationTask, assignments) -> dict[str, list[Box]]:
@@ -118,74 +113,6 @@ def report_key(task: AnnotationTask, assignments, boxes, refs) -> str:
     return f"{QA_VERSION}-{digest}"
 
 
-# --- time per object ----------------------------------------------------------------------------
-
-
-def _active_between(times: np.ndarray, gaps: np.ndarray, start: float, end: float) -> float:
-    """Active seconds of the event timeline from ``start`` to ``end`` (both event times)."""
-    i, j = np.searchsorted(times, start, "left"), np.searchsorted(times, end, "left")
-    return float(gaps[i:j].sum())
-
-
-def annotation_time(assignment: Assignment, boxes: list[Box]) -> dict:
-    """Seconds spent and objects made by one assignment: the paper's time per object.
-
-    The annotation tool's own timing (``tasks.actions.annotation.timing_summary``, issue 8: active
-    time from the events, idle excluded, over the live boxes) is used when that module is there
-    and the assignment has events; otherwise ``own_annotation_time`` computes it here.
-    """
-    if importlib.util.find_spec("tasks.actions.annotation") is not None:
-        from tasks.actions import annotation
-
-        summary = getattr(annotation, "timing_summary", None)
-        if summary is not None and AnnotationEvent.objects.filter(assignment=assignment).exists():
-            t = summary(assignment)
-            objects = len(boxes)
-            seconds = float(t.get("active_seconds") or 0.0)
-            if objects and seconds > 0:
-                return {"objects": objects, "seconds": seconds, "per_object": seconds / objects,
-                        "source": "annotation_tool"}
-    return own_annotation_time(assignment, boxes)
-
-
-def own_annotation_time(assignment: Assignment, boxes: list[Box]) -> dict:
-    """Time per object without the annotation tool's timing action:
-    1. events (AnnotationEvent rows): per box, the active time from its first to its last event
-       (gaps between consecutive events of the assignment are clipped at IDLE_GAP_S), summed;
-    2. otherwise the assignment's active_seconds;
-    3. otherwise per box updated_at - created_at, summed.
-    Objects are the live boxes (one per frame and track): a box carried forward counts again.
-    """
-    objects = len(boxes)
-    out = {"objects": objects, "seconds": None, "per_object": None, "source": None}
-    if objects == 0:
-        return out
-    events = list(AnnotationEvent.objects.filter(assignment=assignment).values_list("box_id", "client_time", "at"))
-    seconds, source = None, None
-    if events:
-        stamps = sorted(((ct or at).timestamp(), box_id) for box_id, ct, at in events)
-        times = np.array([s[0] for s in stamps])
-        gaps = np.minimum(np.diff(times), IDLE_GAP_S)
-        spans: dict = {}
-        for t, box_id in stamps:
-            if box_id is not None:
-                lo, hi = spans.get(box_id, (t, t))
-                spans[box_id] = (min(lo, t), max(hi, t))
-        live = {b.pk for b in boxes}
-        total = sum(_active_between(times, gaps, lo, hi) for box_id, (lo, hi) in spans.items() if box_id in live)
-        if total > 0:
-            seconds, source = total, "events"
-    if seconds is None and assignment.active_seconds > 0:
-        seconds, source = float(assignment.active_seconds), "active_seconds"
-    if seconds is None:
-        total = sum(max((b.updated_at - b.created_at).total_seconds(), 0.0) for b in boxes)
-        if total > 0:
-            seconds, source = total, "box_timestamps"
-    if seconds is not None:
-        out.update(seconds=float(seconds), per_object=float(seconds) / objects, source=source)
-    return out
-
-
 # --- computing a task's QA ------------------------------------------------------------------------
 
 
@@ -211,7 +138,7 @@ def compute(task: AnnotationTask, assignments=None) -> dict:
     for a in assignments:
         w = worker_key(a)
         info[w] = {
-            "assignment": a.pk, "worker": a.worker_id, "user": a.user_id, "person": person_key(a),
+            "assignment": a.pk, "annotator": a.annotator_id, "user": a.user_id, "person": person_key(a),
             "label": worker_label(a), "group": group_of(a), "tool_config": a.tool_config,
             "status": a.status, "trust": trust[w],
             "time": annotation_time(a, boxes[w]),

@@ -20,7 +20,7 @@ from sane.errors import InputError
 from tasks import qa
 from tasks.actions import qa as qa_actions
 from tasks.actions.frames import ensure_payload
-from tasks.models import AnnotationTask, Box, ConsensusBox, Frame, Project, ReferenceBox
+from tasks.models import AnnotationTask, Annotator, Box, ConsensusBox, Frame, Project, ReferenceBox
 from tasks.reports import FORMATS, build_report, to_html_fragment
 from tasks.reports import render as render_report
 
@@ -109,6 +109,9 @@ def project_report(request, pk: int):
 
 def _worker_rows(report, task: AnnotationTask) -> list[dict]:
     data = report.data if report else {}
+    infos = data.get("assignments") or {}
+    trust = dict(Annotator.objects.filter(pk__in=[i["annotator"] for i in infos.values() if i.get("annotator")])
+                 .values_list("pk", "trust"))
     out = []
     for n, w in enumerate(data.get("workers", [])):
         info = (data.get("assignments") or {}).get(w, {})
@@ -117,7 +120,7 @@ def _worker_rows(report, task: AnnotationTask) -> list[dict]:
         out.append({"key": w, "label": info.get("label", w), "colour": WORKER_COLOURS[n % len(WORKER_COLOURS)],
                     "group": info.get("group"), "tool_config": info.get("tool_config"),
                     "agreement": agree, "gold": gold, "time": info.get("time") or {},
-                    "trust_after": ((data.get("trust_update") or {}).get("after") or {}).get(w),
+                    "trust": trust.get(info.get("annotator")),
                     "tracks": ((data.get("agreement_tracks") or {}).get(w) or {})})
     return out
 

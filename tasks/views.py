@@ -13,6 +13,7 @@ from django.middleware.csrf import get_token
 from django.shortcuts import get_object_or_404, render
 from django.urls import reverse, reverse_lazy
 
+from tasks import signals
 from tasks.actions import annotation as act
 from tasks.api.permissions import HEADER, assignment_for_link
 from tasks.models import Assignment
@@ -24,7 +25,7 @@ def annotate(request, signed: str):
         assignment = assignment_for_link(signed)
     except PermissionDenied as exc:
         return render(request, "annotate/refused.html", {"reason": str(exc) or "this link is not valid"}, status=403)
-    if assignment.worker_id and assignment.worker.blocked:
+    if assignment.annotator_id and assignment.annotator.blocked:
         return render(request, "annotate/refused.html", {"reason": "this worker account is blocked"}, status=403)
     return _tool_page(request, assignment, capability=signed)
 
@@ -55,6 +56,5 @@ def _tool_page(request, assignment: Assignment, capability: str | None):
     # the URL carries the capability: no Referer to other sites, no cached copy
     response["Referrer-Policy"] = "same-origin"
     response["Cache-Control"] = "no-store"
-    from workers.framing import frame_for_assignment
-
-    return frame_for_assignment(response, assignment)
+    signals.annotation_page.send(sender=Assignment, response=response, assignment=assignment)
+    return response

@@ -14,6 +14,7 @@ from django.shortcuts import redirect, render
 from django.urls import path, reverse
 from django.utils.html import format_html
 
+from tasks.actions.annotators import set_blocked
 from tasks.models import Project
 from workers import conf
 from workers.actions import decisions
@@ -179,13 +180,14 @@ class CrowdAssignmentAdmin(ReadOnly):
                     "decision", "decision_state", "completion_code", "submitted_at")
     list_filter = ("decision", "decision_state", "publication__backend", "assignment__status",
                    "publication__task__scene__project")
-    search_fields = ("external_id", "completion_code", "assignment__worker__external_id")
-    list_select_related = ("assignment__worker", "assignment__task__scene", "publication")
+    search_fields = ("external_id", "completion_code", "assignment__annotator__worker__external_id")
+    list_select_related = ("assignment__annotator__worker", "assignment__task__scene", "publication")
     actions = ["approve_selected", "reject_selected", "bonus_selected", "apply_policy_selected"]
 
     @admin.display(description="worker")
     def worker(self, obj):
-        return obj.assignment.worker
+        annotator = obj.assignment.annotator
+        return getattr(annotator, "worker", None) if annotator else None
 
     @admin.display(description="task")
     def task(self, obj):
@@ -241,9 +243,9 @@ def _fmt(value):
 
 @admin.register(Worker)
 class WorkerAdmin(admin.ModelAdmin):
-    list_display = ("__str__", "backend", "external_id", "trust_score", "blocked", "n_assignments", "n_submitted",
+    list_display = ("__str__", "backend", "external_id", "trust", "blocked", "n_assignments", "n_submitted",
                     "n_approved", "n_rejected", "agreement", "gold", "recall", "paid", "last_seen_at")
-    list_filter = ("backend", "blocked")
+    list_filter = ("backend", "annotator__blocked")
     search_fields = ("external_id", "display_name")
     readonly_fields = ("backend", "external_id", "created_at", "last_seen_at")
     actions = ["block", "unblock"]
@@ -251,8 +253,16 @@ class WorkerAdmin(admin.ModelAdmin):
     def get_queryset(self, request):
         paid = Payment.objects.filter(worker=OuterRef("pk"), status=Payment.Status.SENT).values("worker") \
             .annotate(s=Sum("amount_cents")).values("s")
-        return super().get_queryset(request).with_stats() \
+        return super().get_queryset(request).select_related("annotator").with_stats() \
             .annotate(paid_total=Coalesce(Subquery(paid, output_field=IntegerField()), 0))
+
+    @admin.display(description="trust", ordering="annotator__trust")
+    def trust(self, obj):
+        return _fmt(obj.annotator.trust)
+
+    @admin.display(description="blocked", boolean=True, ordering="annotator__blocked")
+    def blocked(self, obj):
+        return obj.annotator.blocked
 
     @admin.display(description="assignments", ordering="n_assignments")
     def n_assignments(self, obj):
@@ -288,11 +298,12 @@ class WorkerAdmin(admin.ModelAdmin):
 
     @admin.action(description="Block selected workers")
     def block(self, request, queryset):
-        queryset.update(blocked=True, blocked_reason=f"blocked by {request.user.get_username()}")
+        set_blocked(queryset.values_list("annotator_id", flat=True), True,
+                    reason=f"blocked by {request.user.get_username()}")
 
     @admin.action(description="Unblock selected workers")
     def unblock(self, request, queryset):
-        queryset.update(blocked=False, blocked_reason="")
+        set_blocked(queryset.values_list("annotator_id", flat=True), False)
 
 
 @admin.register(Payment)

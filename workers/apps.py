@@ -6,3 +6,8 @@ class WorkersConfig(AppConfig):
 
     name = "workers"
     verbose_name = "Crowd"
+
+    def ready(self):
+        from workers import receivers  # imports the crowd's models: only once the app registry is ready
+
+        receivers.connect()

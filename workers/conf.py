@@ -77,10 +77,5 @@ def mturk_backoff_s() -> float:
     return float(setting("MTURK_RETRY_BACKOFF_S", 1.0))
 
 
-def link_max_age_s() -> int | None:
-    value = int(setting("CROWD_LINK_MAX_AGE_S", 30 * 86400))
-    return value if value > 0 else None
-
-
 def builtin_fee_rate() -> float:
     return float(setting("CROWD_BUILTIN_FEE_RATE", 0.0))

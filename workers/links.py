@@ -1,51 +1,20 @@
-"""Capability links: an assignment's token, signed, is the only key a crowd worker holds.
+"""The links a crowd worker is sent: the work's signed capability (``tasks.capability``) inside a URL.
 
-``signed_assignment_link(assignment)`` is what a worker is sent to; the annotation side verifies the value
-with ``assignment_from_link(value)`` (a bad, tampered or stale value raises ``InvalidLink``, a
-PermissionDenied, so Django and DRF answer 403). Nothing in a link names a database id, so one worker's
-link can never be turned into another's.
+``signed_assignment_link(assignment)`` is what a worker is sent to; the work verifies the value with
+``assignment_from_link(value)`` (re-exported here for the crowd's pages).
 """
 
 from __future__ import annotations
 
-from django.core import signing
-from django.core.exceptions import PermissionDenied
 from django.urls import NoReverseMatch, reverse
 
+from tasks.capability import InvalidLink, assignment_from_link, sign_token, token_from_link
 from workers import conf
 
-SALT = "sane.workers.assignment-link"
+__all__ = ["InvalidLink", "assignment_from_link", "sign_token", "token_from_link", "annotation_path",
+           "signed_assignment_link", "done_path", "mturk_submit_path"]
+
 ANNOTATION_URL_NAME = "tasks:annotate"
-
-
-class InvalidLink(PermissionDenied):
-    """The link is not one we signed, or it is too old."""
-
-
-def sign_token(token: str) -> str:
-    return signing.TimestampSigner(salt=SALT).sign(token)
-
-
-def token_from_link(value: str, max_age: int | None = ...) -> str:
-    """The assignment token inside a signed value; raises InvalidLink."""
-    age = conf.link_max_age_s() if max_age is ... else max_age
-    try:
-        return signing.TimestampSigner(salt=SALT).unsign(value, max_age=age)
-    except signing.SignatureExpired as exc:
-        raise InvalidLink("this assignment link has expired") from exc
-    except signing.BadSignature as exc:
-        raise InvalidLink("this is not a valid assignment link") from exc
-
-
-def assignment_from_link(value: str, max_age: int | None = ...):
-    """The Assignment a signed value grants access to; raises InvalidLink (403) otherwise."""
-    from tasks.models import Assignment
-
-    token = token_from_link(value, max_age)
-    try:
-        return Assignment.objects.select_related("task__scene__project", "worker").get(token=token)
-    except Assignment.DoesNotExist as exc:
-        raise InvalidLink("this assignment no longer exists") from exc
 
 
 def annotation_path(assignment) -> str:

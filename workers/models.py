@@ -13,6 +13,21 @@ from django.db import models
 from django.db.models import Avg, Count, Q, Sum
 from django.db.models.functions import Coalesce
 
+from tasks.actions.annotators import ensure_annotator
+
+
+class TrustChange(models.Model):
+    """The crowd's trust policy moved an annotator's trust once for this assignment (the key)."""
+
+    assignment = models.OneToOneField("tasks.Assignment", on_delete=models.CASCADE, related_name="trust_change")
+    report = models.ForeignKey("tasks.QAReport", on_delete=models.SET_NULL, null=True, related_name="trust_changes")
+    before = models.FloatField()
+    after = models.FloatField()
+    at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["at", "pk"]
+
 
 class Backend(models.TextChoices):
     BUILTIN = "builtin", "built-in links"
@@ -22,7 +37,7 @@ class Backend(models.TextChoices):
 class WorkerQuerySet(models.QuerySet):
     def with_stats(self):
         """Statistics computed from the rows themselves (never a stale copy)."""
-        a = "assignments"
+        a = "annotator__assignments"
         return self.annotate(
             n_assignments=Count(a, distinct=True),
             n_submitted=Count(a, filter=Q(**{f"{a}__status__in": ["submitted", "approved", "rejected"]}),
@@ -39,9 +54,8 @@ class Worker(models.Model):
     backend = models.CharField(max_length=40, default="builtin", help_text="crowd backend that knows this worker")
     external_id = models.CharField(max_length=200, help_text="the worker's id at that backend")
     display_name = models.CharField(max_length=200, blank=True)
-    trust_score = models.FloatField(default=0.5, help_text="0..1, from gold results and agreement")
-    blocked = models.BooleanField(default=False)
-    blocked_reason = models.CharField(max_length=500, blank=True)
+    annotator = models.OneToOneField("tasks.Annotator", on_delete=models.PROTECT, related_name="worker",
+                                     help_text="the work's identity of this worker (trust, blocked, assignments)")
     created_at = models.DateTimeField(auto_now_add=True)
     last_seen_at = models.DateTimeField(null=True, blank=True)
 
@@ -54,8 +68,28 @@ class Worker(models.Model):
     def __str__(self) -> str:
         return self.display_name or f"{self.backend}:{self.external_id}"
 
+    def save(self, *args, **kwargs):
+        """A worker always has its identity in the work, named as the worker is named here."""
+        self.annotator = ensure_annotator(self.annotator if self.annotator_id else None, label=str(self))
+        super().save(*args, **kwargs)
+
+    @property
+    def trust_score(self) -> float:
+        return self.annotator.trust
+
+    @property
+    def blocked(self) -> bool:
+        return self.annotator.blocked
+
     def paid_cents(self) -> int:
         return int(self.payments.filter(status=Payment.Status.SENT).aggregate(s=Coalesce(Sum("amount_cents"), 0))["s"])
+
+
+def worker_of(assignment) -> Worker | None:
+    """The crowd worker behind an assignment (None for staff assignments)."""
+    if not assignment.annotator_id:
+        return None
+    return Worker.objects.filter(annotator_id=assignment.annotator_id).first()
 
 
 def default_qualifications() -> list[dict]:
@@ -111,7 +145,7 @@ class CrowdPolicy(models.Model):
         return f"crowd policy of {self.project}"
 
     @classmethod
-    def for_project(cls, project) -> "CrowdPolicy":
+    def for_project(cls, project) -> CrowdPolicy:
         return cls.objects.get_or_create(project=project)[0]
 
     def effective_reward_cents(self) -> int:

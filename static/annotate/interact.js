@@ -2,7 +2,8 @@
 // (move inside, resize at an edge, rotate at the round handle in the bird's-eye view), draw a
 // box in the bird's-eye view, and pan/zoom the orthographic views.
 
-import { fromBox, toBox, wrapYaw } from "./geometry.js";
+import { fromBox, toBox, wrapYaw } from "../common/geometry.js";
+import { toast } from "./ui.js";
 
 const CLICK_PX = 5;
 const EDGE_PX = 8;
@@ -78,7 +79,7 @@ export class Interactions {
     if (e.button !== 0 && e.button !== 2) return;
     const app = this.app;
     const start = { name, x: e.clientX, y: e.clientY, t: performance.now(), button: e.button };
-    app.activity();
+    app.session.activity();
     if (name === "main") { this.drag = { kind: "orbit", ...start }; return; }
     e.currentTarget.setPointerCapture(e.pointerId);
     if (e.button === 2) { this.drag = { kind: "pan", ...start, last: start }; return; }
@@ -88,7 +89,7 @@ export class Interactions {
       return;
     }
     const g = app.mode === "select" || app.mode === "draw" ? this.grab(name, e) : null;
-    if (g && g.mode === "locked") { app.toast("This box is locked: press L to unlock it first."); this.drag = { kind: "pan", ...start, last: start }; return; }
+    if (g && g.mode === "locked") { toast("This box is locked: press L to unlock it first."); this.drag = { kind: "pan", ...start, last: start }; return; }
     if (g) {
       if (g.select) app.select(g.uid);
       const box = app.store.get(g.uid).box.slice();
@@ -145,7 +146,7 @@ export class Interactions {
       this.viewer.setPreview(null);
       if (d.to) {
         const box = this.drawnBox(d);
-        if (box[3] >= 0.3 && box[4] >= 0.2) app.createDrawn(box);
+        if (box[3] >= 0.3 && box[4] >= 0.2) app.tools.createDrawn(box);
       }
       return;
     }
@@ -169,26 +170,26 @@ export class Interactions {
 
   click(name, e) {
     const app = this.app, v = this.viewer;
-    if (app.mode === "oneclick" || app.cHeld) {
+    if (app.mode === "oneclick" || app.keys.cHeld) {
       let p = null;
       if (name === "main") p = v.pickPoint3D(e.clientX, e.clientY);
-      else if (name === "bev") p = app.pointNearBev(e.clientX, e.clientY);
-      else { app.toast("One-click works in the 3D and bird's-eye views."); return; }
-      if (!p) { app.toast("No point under the pointer: click on the object's points."); return; }
-      if (app.cHeld) app.cHeldUsed = true;
-      app.oneClickAt(p);
+      else if (name === "bev") p = app.tools.pointNearBev(e.clientX, e.clientY);
+      else { toast("One-click works in the 3D and bird's-eye views."); return; }
+      if (!p) { toast("No point under the pointer: click on the object's points."); return; }
+      if (app.keys.cHeld) app.keys.cHeldUsed = true;
+      app.tools.oneClickAt(p);
       return;
     }
     if (name === "main") {
       const uid = v.pickBox3D(e.clientX, e.clientY);
-      if (uid) app.select(uid); else if (!app.highlightProposalAt3D(e)) app.select(null);
+      app.select(uid || null);
       return;
     }
     if (name === "bev") {
       const g = this.grab("bev", e);
       if (g) { app.select(g.uid); return; }
       const w = v.unproject("bev", e.clientX, e.clientY);
-      if (!app.highlightProposalAt(w.x, w.y)) app.select(null);
+      if (!app.proposals.highlightAt(w.x, w.y)) app.select(null);
     }
   }
 
@@ -217,7 +218,7 @@ export class Interactions {
   drawnBox(d) {
     const [x0, y0] = d.from, [x1, y1] = d.to || d.from;
     const dx = Math.abs(x1 - x0), dy = Math.abs(y1 - y0);
-    const z = this.app.groundGuess();
+    const z = this.app.tools.groundGuess();
     const long = Math.max(dx, dy), short = Math.min(dx, dy);
     return [(x0 + x1) / 2, (y0 + y1) / 2, z + 0.8, long, short, 1.6, dx >= dy ? 0 : Math.PI / 2];
   }

@@ -2,7 +2,7 @@
 // batches (POST sync/), retried with backoff while the network is down. Nothing is lost when the
 // tab closes: the next page load finds the queue, drops what the server already has, and sends the rest.
 
-import { ApiError, NetworkError } from "./api.js";
+import { ApiError, NetworkError } from "../common/api.js";
 import { newUid } from "./store.js";
 
 const MAX_OPS = 100, MAX_EVENTS = 300;

@@ -5,46 +5,12 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 
-import { fromBox, toBox } from "./geometry.js";
+import { HEADING, placeBox, UNIT_EDGES, UNIT_FILL } from "../common/boxes3d.js";
+import { fromBox, handlePoint, toBox } from "../common/geometry.js";
+import { classColor, HIGHLIGHT, pointColors } from "./colors.js";
+import { BoxLabels } from "./labels.js";
 
-export const CLASS_COLORS = {
-  Car: 0x4fb3ff, Van: 0x3fd68f, Truck: 0xf2cc60, Pedestrian: 0xff7b72, Person_sitting: 0xffa657,
-  Cyclist: 0xd2a8ff, Tram: 0x56d4dd, Misc: 0xa0a8b4,
-};
-const EXTRA_COLORS = [0xf778ba, 0x9be9a8, 0xffdf5d, 0x79c0ff];
-export function classColor(name) {
-  if (name in CLASS_COLORS) return CLASS_COLORS[name];
-  let h = 0;
-  for (const ch of String(name)) h = (h * 31 + ch.charCodeAt(0)) >>> 0;
-  return EXTRA_COLORS[h % EXTRA_COLORS.length];
-}
-
-export function cssColor(name) { return "#" + classColor(name).toString(16).padStart(6, "0"); }
-
-const HIGHLIGHT = [255, 64, 160]; // points inside the selected box
 const SLAB_MARGIN = 0.4; // metres of points beside the box the side and front views keep
-
-// Heights: dark blue (ground) through cyan, green, yellow to orange (tree tops); no pink in it,
-// so the selected box's pink points stand out.
-const STOPS = [[0, 35, 60, 130], [0.25, 30, 140, 200], [0.5, 60, 200, 120], [0.75, 230, 210, 60], [1, 255, 130, 40]];
-function ramp(t) {
-  t = Math.min(1, Math.max(0, t));
-  for (let k = 1; k < STOPS.length; k++) {
-    if (t <= STOPS[k][0]) {
-      const [t0, r0, g0, b0] = STOPS[k - 1], [t1, r1, g1, b1] = STOPS[k];
-      const u = (t - t0) / (t1 - t0);
-      return [r0 + u * (r1 - r0), g0 + u * (g1 - g0), b0 + u * (b1 - b0)];
-    }
-  }
-  return STOPS[STOPS.length - 1].slice(1);
-}
-
-const UNIT_EDGES = new THREE.EdgesGeometry(new THREE.BoxGeometry(1, 1, 1));
-const UNIT_FILL = new THREE.BoxGeometry(1, 1, 1);
-const HEADING = new THREE.BufferGeometry().setAttribute("position", new THREE.Float32BufferAttribute([
-  0, 0, 0, 0.5, 0, 0, // centre to the front face
-  0.5, -0.5, -0.5, 0.5, 0.5, 0.5, 0.5, 0.5, -0.5, 0.5, -0.5, 0.5, // a cross on the front face
-], 3));
 
 export class Viewer {
   constructor(container, canvas, els) {
@@ -66,7 +32,6 @@ export class Viewer {
     this.colorMode = "height";
     this.highlighted = [];
     this.selectedBox = null;
-    this.labels = new Map();
     this.renderCallbacks = [];
     this.pending = false;
 
@@ -91,9 +56,7 @@ export class Viewer {
     this.controls.addEventListener("change", () => this.requestRender());
     main.lookAt(this.controls.target);
 
-    this.labelLayer = document.createElement("div");
-    this.labelLayer.className = "labels";
-    els.main.appendChild(this.labelLayer);
+    this.labels = new BoxLabels(els.main);
 
     this.raycaster = new THREE.Raycaster();
     new ResizeObserver(() => this.resize()).observe(container);
@@ -160,20 +123,7 @@ export class Viewer {
 
   recolor() {
     if (!this.decoded) return;
-    const { count, positions, intensity } = this.decoded;
-    const c = this.baseColors;
-    if (this.colorMode === "intensity") {
-      for (let i = 0; i < count; i++) {
-        const t = Math.min(1, intensity[i] / 160);
-        c[3 * i] = 60 + 195 * t; c[3 * i + 1] = 70 + 170 * t; c[3 * i + 2] = 90 + 60 * t;
-      }
-    } else {
-      for (let i = 0; i < count; i++) {
-        const [r, g, b] = ramp((positions[3 * i + 2] + 2.0) / 4.0);
-        c[3 * i] = r; c[3 * i + 1] = g; c[3 * i + 2] = b;
-      }
-    }
-    this.colors.set(c);
+    this.colors.set(pointColors(this.decoded, this.colorMode, this.baseColors));
     for (const i of this.highlighted) this.colors.set(HIGHLIGHT, 3 * i);
     this.points.geometry.attributes.color.needsUpdate = true;
     this.requestRender();
@@ -211,13 +161,10 @@ export class Viewer {
     const lineColor = selected ? 0xffffff : color;
     const opacity = dim ? 0.55 : locked ? 0.7 : 1;
     g.add(new THREE.LineSegments(UNIT_EDGES, this.material("line", lineColor, opacity)));
-    g.add(new THREE.LineSegments(HEADING, this.material("line", selected ? 0xffffff : color, opacity)));
+    g.add(new THREE.LineSegments(HEADING, this.material("line", lineColor, opacity)));
     const fill = new THREE.Mesh(UNIT_FILL, this.material("fill", color, selected ? 0.16 : locked ? 0.1 : 0.05));
     g.add(fill);
-    g.position.set(b[0], b[1], b[2]);
-    g.rotation.set(0, 0, b[6]);
-    g.scale.set(b[3], b[4], b[5]);
-    return { group: g, fill };
+    return { group: placeBox(g, b), fill };
   }
 
   // boxes: [{uid, box, class_name, locked, track_id}]; one of them may be selected.
@@ -237,7 +184,7 @@ export class Viewer {
     }
     if (this.selectedBox) this.addRotateHandle(this.selectedBox.box);
     if (this.preview) this.helperGroup.add(this.boxObject(this.preview, { color: 0xffe066 }).group);
-    this.syncLabels(boxes, selectedUid);
+    this.labels.sync(boxes, selectedUid);
     this.fitBoxViews();
     this.requestRender();
   }
@@ -251,10 +198,7 @@ export class Viewer {
     this.helperGroup.add(ring, new THREE.Line(stem, this.material("line", 0xffffff, 0.9)));
   }
 
-  rotateHandle(b) {
-    const [x, y] = fromBox(b, b[3] / 2 + 0.8, 0, 0);
-    return [x, y];
-  }
+  rotateHandle(b) { return handlePoint(b); }
 
   setPreview(box) {
     this.preview = box;
@@ -264,51 +208,12 @@ export class Viewer {
   setProposals(list, highlightId) {
     this.proposalGroup.clear();
     for (const p of list || []) {
-      const g = new THREE.Group();
       const on = p.id === highlightId;
-      g.add(new THREE.LineSegments(UNIT_EDGES, this.material("line", on ? 0xffffff : 0x8b95a5, on ? 1 : 0.6)));
-      g.add(new THREE.LineSegments(HEADING, this.material("line", on ? 0xffffff : 0x8b95a5, on ? 1 : 0.6)));
-      g.position.set(p.box[0], p.box[1], p.box[2]);
-      g.rotation.set(0, 0, p.box[6]);
-      g.scale.set(p.box[3], p.box[4], p.box[5]);
-      this.proposalGroup.add(g);
+      const mat = this.material("line", on ? 0xffffff : 0x8b95a5, on ? 1 : 0.6);
+      const g = new THREE.Group().add(new THREE.LineSegments(UNIT_EDGES, mat), new THREE.LineSegments(HEADING, mat));
+      this.proposalGroup.add(placeBox(g, p.box));
     }
     this.requestRender();
-  }
-
-  syncLabels(boxes, selectedUid) {
-    const keep = new Set();
-    for (const b of boxes) {
-      keep.add(b.uid);
-      let el = this.labels.get(b.uid);
-      if (!el) {
-        el = document.createElement("span");
-        el.className = "box-label";
-        this.labelLayer.appendChild(el);
-        this.labels.set(b.uid, el);
-      }
-      el.textContent = `${b.class_name} #${b.track_id}${b.locked ? " · locked" : ""}`;
-      el.style.borderColor = cssColor(b.class_name);
-      el.classList.toggle("selected", b.uid === selectedUid);
-      el.dataset.box = JSON.stringify(b.box);
-    }
-    for (const [uid, el] of this.labels) if (!keep.has(uid)) { el.remove(); this.labels.delete(uid); }
-  }
-
-  placeLabels() {
-    const r = this.rect("main");
-    const cam = this.cameras.main;
-    const v = new THREE.Vector3();
-    for (const el of this.labels.values()) {
-      const b = JSON.parse(el.dataset.box);
-      v.set(b[0], b[1], b[2] + b[5] / 2 + 0.3).project(cam);
-      const visible = v.z < 1 && Math.abs(v.x) <= 1 && Math.abs(v.y) <= 1;
-      el.style.display = visible ? "" : "none";
-      if (visible) {
-        el.style.left = `${((v.x + 1) / 2) * r.width}px`;
-        el.style.top = `${((1 - v.y) / 2) * r.height}px`;
-      }
-    }
   }
 
   // --- cameras of the box views ---------------------------------------------------------------
@@ -434,7 +339,7 @@ export class Viewer {
       this.helperGroup.visible = name === "main" || name === "bev";
       r.render(this.scene, this.cameras[name]);
     }
-    this.placeLabels();
+    this.labels.place(this.cameras.main, this.rect("main"));
     const callbacks = this.renderCallbacks;
     this.renderCallbacks = [];
     for (const fn of callbacks) fn(performance.now());

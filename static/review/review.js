@@ -4,36 +4,19 @@
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 
+import { Api } from "../common/api.js";
+import { boxEdges } from "../common/boxes3d.js";
+import { footprintContains, footprintCorners, fromBox, handlePoint, wrapYaw } from "../common/geometry.js";
+import { decodePayload } from "../common/payload.js";
+
 const root = document.getElementById("review-viewer");
 const bev = document.getElementById("review-bev");
 const ctx = bev.getContext("2d");
 const state = { points: null, data: null, view: { cx: 0, cy: 0, scale: 8 }, selected: null, edit: null };
 const EDIT_COLOUR = "#ffb020";
 const HANDLE_PX = 9; // how near the heading handle a press must be to turn the box
+const api = new Api(); // the page's paths are absolute: the review pages' own URLs (staff session)
 const show = (id) => document.getElementById(id)?.checked ?? true;
-
-export async function decodePayload(buffer) {
-  // gzip( "SANEPTS1" | uint32 N | float32 scale, ox, oy, oz | int16 xyz * N | uint8 intensity * N )
-  const stream = new Blob([buffer]).stream().pipeThrough(new DecompressionStream("gzip"));
-  const raw = await new Response(stream).arrayBuffer();
-  const magic = new TextDecoder().decode(new Uint8Array(raw, 0, 8));
-  if (magic !== "SANEPTS1") throw new Error(`not a point payload (${magic})`);
-  const dv = new DataView(raw);
-  const n = dv.getUint32(8, true), scale = dv.getFloat32(12, true);
-  const o = [dv.getFloat32(16, true), dv.getFloat32(20, true), dv.getFloat32(24, true)];
-  const q = new Int16Array(raw, 28, n * 3);
-  const inten = new Uint8Array(raw, 28 + n * 6, n);
-  const xyz = new Float32Array(n * 3);
-  for (let i = 0; i < n * 3; i++) xyz[i] = q[i] * scale + o[i % 3];
-  return { n, xyz, inten };
-}
-
-function corners(b) {
-  // BEV corners of [x, y, z, l, w, h, yaw], counter-clockwise from front-right (sane.boxes.bev_corners)
-  const [x, y, , l, w, , yaw] = b, c = Math.cos(yaw), s = Math.sin(yaw);
-  return [[l / 2, -w / 2], [l / 2, w / 2], [-l / 2, w / 2], [-l / 2, -w / 2]].map(
-    ([u, v]) => [x + u * c - v * s, y + u * s + v * c]);
-}
 
 function toScreen(x, y) {
   // LiDAR x (forward) points up the screen, y (left) to the left
@@ -46,18 +29,14 @@ function toWorld(px, py) {
   return [v.cx + (bev.height / 2 - py) / v.scale, v.cy + (bev.width / 2 - px) / v.scale];
 }
 
-function inside(b, x, y) {
-  const dx = x - b[0], dy = y - b[1], c = Math.cos(b[6]), s = Math.sin(b[6]);
-  return Math.abs(dx * c + dy * s) <= b[3] / 2 && Math.abs(-dx * s + dy * c) <= b[4] / 2;
-}
-
 function drawBox(b, colour, width, dash = []) {
-  const pts = corners(b).map(([x, y]) => toScreen(x, y));
+  const pts = footprintCorners(b).map(([x, y]) => toScreen(x, y));
   ctx.strokeStyle = colour; ctx.lineWidth = width; ctx.setLineDash(dash);
   ctx.beginPath();
   pts.forEach(([px, py], i) => (i ? ctx.lineTo(px, py) : ctx.moveTo(px, py)));
   ctx.closePath(); ctx.stroke();
-  const [fx, fy] = toScreen(b[0] + Math.cos(b[6]) * b[3] / 2, b[1] + Math.sin(b[6]) * b[3] / 2);
+  const [hx, hy] = fromBox(b, b[3] / 2, 0, 0);
+  const [fx, fy] = toScreen(hx, hy);
   const [cx, cy] = toScreen(b[0], b[1]);
   ctx.beginPath(); ctx.moveTo(cx, cy); ctx.lineTo(fx, fy); ctx.stroke();
   ctx.setLineDash([]);
@@ -69,11 +48,12 @@ function drawBev() {
   let drawn = { points: 0, workers: 0, consensus: 0, reference: 0 };
   if (points && show("show-points")) {
     const img = ctx.getImageData(0, 0, bev.width, bev.height), px = img.data;
-    for (let i = 0; i < points.n; i++) {
-      const [sx, sy] = toScreen(points.xyz[3 * i], points.xyz[3 * i + 1]);
+    const xyz = points.positions;
+    for (let i = 0; i < points.count; i++) {
+      const [sx, sy] = toScreen(xyz[3 * i], xyz[3 * i + 1]);
       const ix = sx | 0, iy = sy | 0;
       if (ix < 0 || iy < 0 || ix >= bev.width || iy >= bev.height) continue;
-      const z = points.xyz[3 * i + 2], g = Math.max(60, Math.min(255, 140 + 60 * z)) | 0, k = 4 * (iy * bev.width + ix);
+      const z = xyz[3 * i + 2], g = Math.max(60, Math.min(255, 140 + 60 * z)) | 0, k = 4 * (iy * bev.width + ix);
       px[k] = g; px[k + 1] = g; px[k + 2] = g; px[k + 3] = 255; drawn.points++;
     }
     ctx.putImageData(img, 0, 0);
@@ -99,7 +79,7 @@ function drawBev() {
 }
 
 function headingHandle(b) {
-  return toScreen(b[0] + Math.cos(b[6]) * (b[3] / 2 + 0.8), b[1] + Math.sin(b[6]) * (b[3] / 2 + 0.8));
+  return toScreen(...handlePoint(b));
 }
 
 function drawDraft(b) {
@@ -161,7 +141,7 @@ function setDraft(box, className = null) {
   if (!c) return;
   const edit = startEdit(c);
   edit.box = box.slice();
-  edit.box[6] = Math.atan2(Math.sin(edit.box[6]), Math.cos(edit.box[6]));
+  edit.box[6] = wrapYaw(edit.box[6]);
   const form = fixForm(c.id);
   if (form) {
     form.closest("details")?.setAttribute("open", "");
@@ -204,7 +184,7 @@ bev.addEventListener("mousedown", (e) => {
     const box = state.edit && state.edit.id === c.id ? state.edit.box : c.box;
     const [hx, hy] = headingHandle(box);
     if (Math.hypot(e.offsetX - hx, e.offsetY - hy) <= HANDLE_PX) kind = "turn";
-    else if (inside(box, wx, wy) && !e.shiftKey) kind = "move";
+    else if (footprintContains(box, wx, wy) && !e.shiftKey) kind = "move";
   }
   drag = { x: e.offsetX, y: e.offsetY, wx, wy, moved: false, kind };
   bev.classList.add("dragging");
@@ -214,10 +194,10 @@ window.addEventListener("mouseup", (e) => {
   if (drag && drag.moved && drag.kind !== "pan") draw3d();
   if (drag && !drag.moved && e.target === bev && state.data) {
     const [x, y] = toWorld(e.offsetX, e.offsetY);
-    const worker = e.shiftKey && selectedConsensus() && state.data.workers.flatMap((w) => w.boxes).find((b) => inside(b.box, x, y));
+    const worker = e.shiftKey && selectedConsensus() && state.data.workers.flatMap((w) => w.boxes).find((b) => footprintContains(b.box, x, y));
     if (worker) setDraft(worker.box, worker.class);
     else if (drag.kind === "pan") {
-      const hit = state.data.consensus.find((c) => inside(c.box, x, y));
+      const hit = state.data.consensus.find((c) => footprintContains(c.box, x, y));
       select(hit ? hit.id : null);
     }
   }
@@ -280,10 +260,7 @@ function setup3d() {
 }
 
 function boxLines(b, colour) {
-  const geom = new THREE.EdgesGeometry(new THREE.BoxGeometry(b[3], b[4], b[5]));
-  const lines = new THREE.LineSegments(geom, new THREE.LineBasicMaterial({ color: colour }));
-  lines.position.set(b[0], b[1], b[2]); lines.rotation.z = b[6];
-  return lines;
+  return boxEdges(b, new THREE.LineBasicMaterial({ color: colour }));
 }
 
 function draw3d() {
@@ -293,7 +270,7 @@ function draw3d() {
   const add = (o) => { three.scene.add(o); three.groups.push(o); };
   if (state.points && show("show-points")) {
     const geom = new THREE.BufferGeometry();
-    geom.setAttribute("position", new THREE.BufferAttribute(state.points.xyz, 3));
+    geom.setAttribute("position", new THREE.BufferAttribute(state.points.positions, 3));
     add(new THREE.Points(geom, new THREE.PointsMaterial({ size: 0.05, color: 0x9aa4ad })));
   }
   if (show("show-reference")) for (const r of state.data.reference) add(boxLines(r.box, 0xff4040));
@@ -314,12 +291,11 @@ function aim3d() {
 
 async function main() {
   try {
-    const data = await (await fetch(root.dataset.frameUrl, { credentials: "same-origin" })).json();
-    state.data = data;
+    state.data = await api.get(root.dataset.frameUrl);
     fitView(); drawBev();
-    const buffer = await (await fetch(root.dataset.pointsUrl, { credentials: "same-origin" })).arrayBuffer();
+    const { buffer } = await api.points(root.dataset.pointsUrl);
     state.points = await decodePayload(buffer);
-    root.dataset.points = state.points.n;
+    root.dataset.points = state.points.count;
     drawBev();
     three = setup3d();
     if (three) { aim3d(); draw3d(); }

@@ -8,8 +8,8 @@ leaving no rows and no stored files behind.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Callable, Iterable
 
 import numpy as np
 from django.core.files.storage import default_storage

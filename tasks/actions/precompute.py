@@ -84,7 +84,8 @@ def precompute_frame(frame_id: int, version: str) -> dict:
             Proposal.objects.bulk_create([
                 Proposal(frame=frame, kind=Proposal.Kind.AUTO, ordinal=i, class_name=cls, score=float(score),
                          point_count=int(count), model_version=version,
-                         model_name=result.model_name + (f" scored by {result.scorer_name}" if result.scorer_name else ""),
+                         model_name=result.model_name
+                         + (f" scored by {result.scorer_name}" if result.scorer_name else ""),
                          **Proposal.geometry_kwargs(box))
                 for i, (box, cls, score, count) in enumerate(
                     zip(result.boxes, result.classes, result.scores, result.point_counts))

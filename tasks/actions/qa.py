@@ -1,11 +1,13 @@
-"""QA writes: a task's report (consensus boxes, assignment scores, trust) and the reviewer's decisions.
+"""QA writes: a task's report (consensus boxes, assignment scores) and the reviewer's decisions.
 
 ``run_task_qa`` is keyed by what the report was computed from (``tasks.qa.report_key``): running
-it again on the same submissions finds the report and changes nothing; a worker's trust moves once
-per assignment, however many reports a task gets.
+it again on the same submissions finds the report and changes nothing. A new report is announced
+(``tasks.signals.qa_report_stored``): the crowd moves its workers' trust and applies its policy.
 """
 
 from __future__ import annotations
+
+import logging
 
 import numpy as np
 from django.db import IntegrityError, transaction
@@ -13,17 +15,10 @@ from django.utils import timezone
 
 from sane.boxes import as_boxes
 from sane.errors import InputError
-from sane.qa import trust_update
-from tasks import qa
+from tasks import qa, signals
 from tasks.models import AnnotationTask, Assignment, ConsensusBox, Frame, QAReport
-from workers.models import Worker
 
-
-def _applied_before(task: AnnotationTask) -> set[int]:
-    done: set[int] = set()
-    for data in task.qa_reports.values_list("data", flat=True):
-        done.update(int(a) for a in (data or {}).get("trust_update", {}).get("applied", []))
-    return done
+log = logging.getLogger(__name__)
 
 
 def run_task_qa(task_id: int) -> dict:
@@ -42,9 +37,6 @@ def run_task_qa(task_id: int) -> dict:
                                                        index__lte=task.frame_end)}
     try:
         with transaction.atomic():
-            applied = _applied_before(task)
-            trust = _update_trust(assignments, result, applied)
-            data["trust_update"] = trust
             report = QAReport.objects.create(task=task, key=key, data=data)
             ConsensusBox.objects.bulk_create([
                 ConsensusBox(report=report, frame=frames[c.frame], cluster=i, track_id=c.track_id,
@@ -60,28 +52,19 @@ def run_task_qa(task_id: int) -> dict:
     except IntegrityError:  # the same report was stored by a concurrent run: nothing to add
         report = QAReport.objects.get(task=task, key=key)
         return {"task": task_id, "report": report.pk, "skipped": True}
-    return {"task": task_id, "report": report.pk, "clusters": len(result.clusters),
-            "result_boxes": len(result.result_clusters())}
-
-
-def _update_trust(assignments, result, applied: set[int]) -> dict:
-    """Move each crowd worker's trust once per assignment; returns what was done, for the report."""
-    ids = {a.worker_id for a in assignments if a.worker_id and a.pk not in applied}
-    workers = {w.pk: w for w in Worker.objects.select_for_update().filter(pk__in=ids)}
-    before, after, done = {}, {}, []
-    for a in assignments:
-        w = qa.worker_key(a)
-        if a.worker_id not in workers or a.pk in applied:
-            continue
-        worker = workers[a.worker_id]
-        before[w] = worker.trust_score
-        gold = result.gold.get(w) if result.gold else None
-        worker.trust_score = trust_update(worker.trust_score, gold=gold, agreement=result.agreement.get(w))
-        after[w] = worker.trust_score
-        done.append(a.pk)
-    for worker in workers.values():
-        worker.save(update_fields=["trust_score"])
-    return {"before": before, "after": after, "applied": done}
+    out = {"task": task_id, "report": report.pk, "clusters": len(result.clusters),
+           "result_boxes": len(result.result_clusters())}
+    announced = {}
+    for _receiver, answer in signals.qa_report_stored.send_robust(sender=QAReport, report=report):
+        if isinstance(answer, Exception):  # the report is stored; the receiver's own sweep catches up
+            log.error("a receiver of qa_report_stored failed for task %s: %r", task_id, answer,
+                      exc_info=(type(answer), answer, answer.__traceback__))
+            answer = {"error": f"{answer.__class__.__name__}: {answer}"}
+        if isinstance(answer, dict):
+            announced.update(answer)
+    if announced:
+        out["announced"] = announced
+    return out
 
 
 # --- the reviewer's decisions ---------------------------------------------------------------------

@@ -41,7 +41,8 @@ def create_tasks_for_scene(scene: Scene, size: int | None = None) -> list[Annota
         task, created = AnnotationTask.objects.get_or_create(
             scene=scene, frame_start=start, frame_end=end,
             defaults={"assignments_wanted": project.assignments_per_task,
-                      "gold_frames": pick_gold_frames(scene, start, end, project.gold_share, seed=scene.pk * 1000 + start)},
+                      "gold_frames": pick_gold_frames(scene, start, end, project.gold_share,
+                                                      seed=scene.pk * 1000 + start)},
         )
         if created:
             made.append(task)

@@ -1,6 +1,6 @@
 """Who may use an assignment: a crowd worker by its signed capability, staff (or its own user) by login.
 
-The browser sends the capability (the signed value of the worker's link, ``workers.links``) in the
+The browser sends the capability (the signed value of the worker's link, ``tasks.capability``) in the
 ``X-Sane-Capability`` header; it grants exactly one assignment. Staff use their session (with CSRF).
 Headers rather than cookies keep the tool working inside a marketplace's iframe, where third-party
 cookies are often blocked.
@@ -15,6 +15,7 @@ from django.core.exceptions import PermissionDenied as DjangoPermissionDenied
 from drf_spectacular.extensions import OpenApiAuthenticationExtension
 from rest_framework import authentication, exceptions, permissions
 
+from tasks.capability import assignment_from_link
 from tasks.models import Assignment
 
 HEADER = "X-Sane-Capability"
@@ -30,8 +31,6 @@ class Capability:
 
 def assignment_for_link(signed: str) -> Assignment:
     """The assignment a signed link value grants; Django's PermissionDenied when it is not valid."""
-    from workers.links import assignment_from_link
-
     return assignment_from_link(signed)
 
 
@@ -72,12 +71,12 @@ class AssignmentAccess(permissions.BasePermission):
 
 def assignment_for(request, pk: int) -> Assignment:
     """The assignment ``pk`` if this request may use it; raises DRF's 403/404 otherwise."""
-    query = Assignment.objects.select_related("task__scene__project", "worker", "user")
+    query = Assignment.objects.select_related("task__scene__project", "annotator", "user")
     if isinstance(request.auth, Capability):
         if request.auth.assignment.pk != int(pk):
             raise exceptions.PermissionDenied("This link gives access to its own assignment only.")
         assignment = query.get(pk=pk)
-        if assignment.worker_id and assignment.worker.blocked:
+        if assignment.annotator_id and assignment.annotator.blocked:
             raise exceptions.PermissionDenied("This worker account is blocked.")
         return assignment
     user = request.user

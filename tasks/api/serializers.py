@@ -14,7 +14,6 @@ from tasks.actions.annotation import EDITABLE, FEATURES, SETTING_RULES, TRACKERS
 from tasks.models import Box
 
 
-
 @extend_schema_field({"type": "string", "description": "copy, motion or guided (as the tracker setting)"})
 class MethodField(serializers.ChoiceField):
     """The tracker of a track request. Named once in the schema (as the setting's TrackerEnum):
@@ -89,7 +88,8 @@ class SettingsSerializer(serializers.Serializer):
     color_mode = serializers.ChoiceField(choices=SETTING_RULES["color_mode"][1], required=False)
     show_proposals = serializers.BooleanField(required=False)
     show_unlikely_proposals = serializers.BooleanField(
-        required=False, help_text="also show the proposals scoring below proposal_min_score (walls, bushes, far objects)")
+        required=False,
+        help_text="also show the proposals scoring below proposal_min_score (walls, bushes, far objects)")
 
 
 class AssignmentSerializer(serializers.Serializer):

@@ -1,10 +1,12 @@
-"""The annotation tool in headless Chromium against a live server, on a real KITTI sequence.
+"""The annotation tool in headless Chromium against a live server, on a real KITTI sequence (or,
+without the shared data and outside CI, a synthetic one: see conftest.tool_scene).
 
 One worker's session: open the link, one-click a car (a real mouse click on the bird's-eye view at
 the projected point), go to the next frame and find the box carried forward, move it and undo,
 lose the network and close the tab with a change unsaved, come back and find it saved, reload and
 find everything, submit. Measures in the browser: payload bytes per frame, time from page open to
-the first rendered frame, one-click round trip; prints them as one JSON line.
+the first rendered frame, one-click round trip; prints them as one JSON line. The screenshots go
+to the test's temporary folder (``make screenshots`` points them at docs/screenshots).
 """
 
 from __future__ import annotations
@@ -13,33 +15,22 @@ import json
 
 import numpy as np
 import pytest
-from django.core.management import call_command
 
 from sane.boxes import points_in_box
 from sane.iou import bev_iou
-from tasks.actions import annotation as act
 from tasks.actions.frames import load_frame_points
-from tasks.models import AnnotationTask, Assignment, Box, ReferenceBox, Scene
-from tests.platform.fixtures import media_dir  # noqa: F401
+from tasks.models import AnnotationTask, Assignment, Box
 from workers.models import Worker
 
 pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
 
-SEQUENCE = "0006"
 VIEWPORT = {"width": 1280, "height": 760}
 
 
-@pytest.fixture
-def kitti_scene(kitti_tracking_dir, tmp_path, media_dir):
-    """Sequence 0006 of the KITTI tracking sample, imported (links to the shared data, no copy)."""
-    root = tmp_path / "kitti" / "training"
-    for sub, name in (("velodyne", SEQUENCE), ("label_02", f"{SEQUENCE}.txt"), ("calib", f"{SEQUENCE}.txt"),
-                      ("oxts", f"{SEQUENCE}.txt")):
-        (root / sub).mkdir(parents=True)
-        (root / sub / name).symlink_to(kitti_tracking_dir / "training" / sub / name)
-    act.clear_context_cache()
-    call_command("import_scenes", "--project", "kitti", str(root), verbosity=0)
-    return Scene.objects.get()
+def crowd_assignment(task, external_id) -> Assignment:
+    """An assignment of a crowd worker (the built-in backend) on the task."""
+    worker = Worker.objects.create(backend="builtin", external_id=external_id)
+    return Assignment.objects.create(task=task, annotator=worker.annotator)
 
 
 def simulated_click(frame, ref) -> list[float]:
@@ -80,16 +71,15 @@ def live_boxes(assignment) -> dict:
     return {str(b.uid): b for b in Box.objects.filter(assignment=assignment, deleted=False)}
 
 
-def test_annotate_a_kitti_sequence_in_chromium(chromium, live_server, kitti_scene, screenshot_dir):
-    task = AnnotationTask.objects.create(scene=kitti_scene, frame_start=0, frame_end=1, gold_frames=[0])
-    worker = Worker.objects.create(backend="builtin", external_id="crowd-1")
-    assignment = Assignment.objects.create(task=task, worker=worker)
+def test_annotate_a_sequence_in_chromium(chromium, live_server, tool_scene, screenshot_dir):
+    scene = tool_scene.scene
+    task = AnnotationTask.objects.create(scene=scene, frame_start=0, frame_end=1, gold_frames=[0])
+    assignment = crowd_assignment(task, "crowd-1")
     from workers.links import annotation_path
 
     url = live_server.url + annotation_path(assignment)
-    frame0 = kitti_scene.frames.get(index=0)
-    ref0 = ReferenceBox.objects.filter(frame=frame0, class_name="Car").order_by("id").first()
-    ref1 = ReferenceBox.objects.get(frame__scene=kitti_scene, frame__index=1, track_id=ref0.track_id)
+    frame0 = scene.frames.get(index=0)
+    ref0, ref1 = tool_scene.car(0), tool_scene.car(1)
     errors: list[str] = []
     context = chromium.new_context(viewport=VIEWPORT)
 
@@ -217,6 +207,7 @@ def test_annotate_a_kitti_sequence_in_chromium(chromium, live_server, kitti_scen
         "oneclick_server_wait_ms_warm": round(warm["oneclick_wait_ms"][-1], 1) if warm["oneclick_wait_ms"] else None,
         "oneclick_server_ms_warm": round(warm["oneclick_server_ms"][-1], 1),
         "points_per_frame": int(frame0.point_count),
+        "scene": "kitti-0006" if tool_scene.real else "synthetic",
     }
     print("BROWSER_METRICS " + json.dumps(report))
 
@@ -233,17 +224,17 @@ def _box_local(box, lx, ly, lz):
     return [box[0] + c * lx - s * ly, box[1] + s * lx + c * ly, box[2] + lz]
 
 
-def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_scene):
+def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, tool_scene):
     from tasks.actions import precompute
 
-    task = AnnotationTask.objects.create(scene=kitti_scene, frame_start=0, frame_end=0)
-    assignment = Assignment.objects.create(task=task, worker=Worker.objects.create(backend="builtin", external_id="w2"))
-    precompute.precompute_frame(kitti_scene.frames.get(index=0).pk, precompute.model_version())
+    scene = tool_scene.scene
+    task = AnnotationTask.objects.create(scene=scene, frame_start=0, frame_end=0)
+    assignment = crowd_assignment(task, "w2")
+    precompute.precompute_frame(scene.frames.get(index=0).pk, precompute.model_version())
     from workers.links import annotation_path
 
     url = live_server.url + annotation_path(assignment)
-    frame0 = kitti_scene.frames.get(index=0)
-    ref = ReferenceBox.objects.filter(frame=frame0, class_name="Car").order_by("id").first().as_array()
+    ref = tool_scene.car(0).as_array()
     errors: list[str] = []
     context = chromium.new_context(viewport=VIEWPORT)
     page = open_tool(context, url, errors)
@@ -315,7 +306,8 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     assert state(page)["boxes"][0]["class_name"] == "Car" and not state(page)["boxes"][0]["locked"]
 
     # proposals: click a grey box, Enter accepts it; Shift+P accepts the rest; one undo takes them back
-    proposal = state(page)["proposals"][0]
+    # the nearest one in the bird's-eye view
+    proposal = next(q for q in state(page)["proposals"] if project("bev", q["box"][:3])["inside"])
     p = project("bev", proposal["box"][:3])
     page.mouse.click(p["x"], p["y"])
     assert state(page)["highlightedProposal"] == proposal["id"]
@@ -342,10 +334,10 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     assert len(state(page)["proposals"]) > likely
     assert any(p["score"] < min_score for p in state(page)["proposals"])
     wait_saved(page)
-    page.wait_for_function("saneTool.app.unsavedSettings === null || saneTool.app.unsavedSettings === undefined")
+    page.wait_for_function("saneTool.state().unsavedSettings === null")
     from tasks.models import ToolSettings
 
-    kept = ToolSettings.objects.get(worker=assignment.worker).data
+    kept = ToolSettings.objects.get(annotator=assignment.annotator).data
     assert kept["point_size"] == 4 and kept["show_unlikely_proposals"] is True
     stored = live_boxes(assignment)
     assert len(stored) == 2
@@ -384,12 +376,12 @@ def test_draw_refit_drag_rotate_redo_and_settings(chromium, live_server, kitti_s
     assert not errors, errors
 
 
-def test_staff_annotate_by_login(chromium, live_server, kitti_scene):
+def test_staff_annotate_by_login(chromium, live_server, tool_scene):
     from django.contrib.auth import get_user_model
     from django.test import Client
 
     staff = get_user_model().objects.create_user("lead", password="a-long-password-1", is_staff=True)
-    task = AnnotationTask.objects.create(scene=kitti_scene, frame_start=0, frame_end=0)
+    task = AnnotationTask.objects.create(scene=tool_scene.scene, frame_start=0, frame_end=0)
     assignment = Assignment.objects.create(task=task, user=staff)
     login = Client()
     login.force_login(staff)
@@ -398,8 +390,8 @@ def test_staff_annotate_by_login(chromium, live_server, kitti_scene):
     errors: list[str] = []
     page = open_tool(context, f"{live_server.url}/annotate/assignment/{assignment.pk}/", errors)
     page.keyboard.press("Escape")
-    frame0 = kitti_scene.frames.get(index=0)
-    ref = ReferenceBox.objects.filter(frame=frame0, class_name="Car").order_by("id").first()
+    frame0 = tool_scene.scene.frames.get(index=0)
+    ref = tool_scene.car(0)
     at = page.evaluate("(p) => saneTool.project('bev', p[0], p[1], p[2])", simulated_click(frame0, ref))
     page.keyboard.down("c")  # hold C and click: one-click, then back to the select mode
     page.mouse.click(at["x"], at["y"])

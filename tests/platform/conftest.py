@@ -8,8 +8,10 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
+from pathlib import Path
 
 import pytest
 
@@ -46,7 +48,7 @@ class WorkerProcess:
         self.env = {**os.environ, "CELERY_BROKER_URL": broker, "PYTHONUNBUFFERED": "1", **(env or {})}
         self.env.setdefault("REDIS_URL", broker)
         self.concurrency = concurrency
-        self.log_path = (log_dir or ROOT / "var") / f"{self.name}.log"
+        self.log_path = Path(log_dir or os.environ.get("SANE_VAR_DIR") or tempfile.gettempdir()) / f"{self.name}.log"
         self.proc: subprocess.Popen | None = None
 
     def start(self, timeout: float = 60.0) -> "WorkerProcess":

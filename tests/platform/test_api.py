@@ -50,7 +50,8 @@ def make_assignment(scene, start=0, end=4, worker="w1", tool_config="all", user=
     task, _ = AnnotationTask.objects.get_or_create(scene=scene, frame_start=start, frame_end=end,
                                                    defaults={"gold_frames": list(gold)})
     row = Worker.objects.get_or_create(backend="builtin", external_id=worker)[0] if worker else None
-    return Assignment.objects.create(task=task, worker=row, user=user, tool_config=tool_config)
+    return Assignment.objects.create(task=task, annotator=row.annotator if row else None, user=user,
+                                     tool_config=tool_config)
 
 
 def capability(assignment) -> str:
@@ -282,7 +283,7 @@ def test_context_cache_keeps_a_few_frames(scene):
     a = make_assignment(scene)
     for frame in scene.frames.all():
         act.frame_context(frame)
-    assert len(act._contexts) == act.CONTEXT_CACHE_SIZE
+    assert act.cached_frame_count() == act.CONTEXT_CACHE_SIZE
 
 
 # --- the points ------------------------------------------------------------------------------------

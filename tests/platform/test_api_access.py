@@ -12,6 +12,7 @@ import pytest
 from django.contrib.auth import get_user_model
 from rest_framework.test import APIClient
 
+from tasks.actions.annotators import set_blocked
 from tasks.models import DontCareRegion, ReferenceBox
 from tests.platform.fixtures import media_dir  # noqa: F401
 from tests.platform.test_api import (  # noqa: F401 - fixtures
@@ -82,8 +83,7 @@ def test_a_worker_link_opens_its_own_assignment_only(scene):
 
 def test_blocked_worker_is_refused(scene):
     a = make_assignment(scene, worker="mallory")
-    a.worker.blocked = True
-    a.worker.save()
+    set_blocked([a.annotator_id], True, reason="test")
     assert worker_client(a).get(api(a)).status_code == 403
     assert APIClient().get(f"/annotate/{capability(a)}/").status_code == 403
 

@@ -15,7 +15,7 @@ from tasks.models import Assignment
 from tests.platform.test_crowd_fixtures import crowd_settings, hit, make_task, stubbed  # noqa: F401
 from workers import backends
 from workers.backends.mturk import MTurkBackend
-from workers.models import CrowdAssignment, CrowdPolicy, Payment, Publication, QualificationResult, Worker
+from workers.models import CrowdAssignment, CrowdPolicy, Payment, Publication, QualificationResult, Worker, worker_of
 
 pytestmark = pytest.mark.django_db
 MODELS = ["crowdpolicy", "publication", "crowdassignment", "worker", "payment", "qualificationresult"]
@@ -26,7 +26,7 @@ def submitted(pub, n, **qa):
     out = []
     for i in range(n):
         w = Worker.objects.create(external_id=f"w{i}-{pub.pk}")
-        a = Assignment.objects.create(task=pub.task, worker=w, status=Assignment.Status.SUBMITTED,
+        a = Assignment.objects.create(task=pub.task, annotator=w.annotator, status=Assignment.Status.SUBMITTED,
                                       submitted_at=timezone.now(), **qa)
         out.append(CrowdAssignment.objects.create(assignment=a, publication=pub, external_id=f"b-{i}-{pub.pk}"))
     return out
@@ -48,7 +48,7 @@ def test_changelists_render(admin_client, builtin_pub, model):
 
 def test_worker_list_shows_statistics(admin_client, builtin_pub):
     crowd = submitted(builtin_pub, 1, agreement_iou=0.75, gold_iou=0.66, gold_recall=1.0)[0]
-    Payment.objects.create(key="reward-x", kind="reward", worker=crowd.assignment.worker, assignment=crowd.assignment,
+    Payment.objects.create(key="reward-x", kind="reward", worker=worker_of(crowd.assignment), assignment=crowd.assignment,
                            backend="builtin", amount_cents=50, status="sent")
     html = admin_client.get(reverse("admin:workers_worker_changelist")).content.decode()
     assert "0.750" in html and "0.660" in html and "$0.50" in html

@@ -15,6 +15,7 @@ import pytest
 from django.test import Client
 from django.utils import timezone
 
+from tasks.actions.annotators import set_blocked
 from tasks.models import AnnotationTask, Assignment, Box
 from tests.platform.test_crowd_fixtures import REFERENCE, crowd_settings, make_task, same_page  # noqa: F401
 from workers import jobs, links
@@ -23,7 +24,7 @@ from workers.actions.publishing import publish_project
 from workers.actions.submission import on_assignment_submitted
 from workers.actions.sync import sync_publication
 from workers.errors import CrowdError
-from workers.models import CrowdPolicy, Payment, Publication, QualificationResult, Worker
+from workers.models import CrowdPolicy, Payment, Publication, QualificationResult, Worker, worker_of
 
 pytestmark = pytest.mark.django_db
 
@@ -68,9 +69,9 @@ def test_builtin_flow_end_to_end(crowd_settings):
     signed = signed_of(res)
     assert res["Location"].startswith("/annotate/") or res["Location"].startswith("/crowd/a/")
     a1 = links.assignment_from_link(signed)
-    assert a1.worker.external_id == "PID-careful" and a1.task == task and a1.status == "assigned"
+    assert worker_of(a1).external_id == "PID-careful" and a1.task == task and a1.status == "assigned"
     a2 = links.assignment_from_link(signed_of(start(careless, pub, pid="PID-careless")))
-    assert a2.worker != a1.worker
+    assert worker_of(a2) != worker_of(a1)
     # the task is full: a third visitor gets no assignment
     full = start(late, pub, pid="PID-late")
     assert full.status_code == 409 and b"all assignments" in full.content
@@ -101,15 +102,15 @@ def test_builtin_flow_end_to_end(crowd_settings):
     assert a1.status == "approved" and a2.status == "rejected"
     reward = Payment.objects.get(assignment=a1, kind="reward")
     bonus = Payment.objects.get(assignment=a1, kind="bonus")
-    assert (reward.amount_cents, reward.status, reward.worker) == (50, "sent", a1.worker)
+    assert (reward.amount_cents, reward.status, reward.worker) == (50, "sent", worker_of(a1))
     assert (bonus.amount_cents, bonus.status) == (20, "sent")
     assert not Payment.objects.filter(assignment=a2).exists()
     assert "agreement IoU 0.21 < 0.50" in a2.crowd.feedback and "gold recall 0.00 < 0.50" in a2.crowd.feedback
-    assert QualificationResult.objects.get(worker=a1.worker, name="gold").passed
-    assert not QualificationResult.objects.get(worker=a2.worker, name="gold").passed
-    stats = Worker.objects.with_stats().get(pk=a1.worker.pk)
+    assert QualificationResult.objects.get(worker=worker_of(a1), name="gold").passed
+    assert not QualificationResult.objects.get(worker=worker_of(a2), name="gold").passed
+    stats = Worker.objects.with_stats().get(pk=worker_of(a1).pk)
     assert (stats.n_assignments, stats.n_approved, stats.n_rejected) == (1, 1, 0)
-    assert a1.worker.paid_cents() == 70
+    assert worker_of(a1).paid_cents() == 70
 
     # applying the policy again decides nothing twice
     assert jobs.apply_approval_policy(task_id=task.pk)["approve"] == 0
@@ -128,7 +129,7 @@ def test_resume_and_participant_ids_cannot_be_claimed(crowd_settings):
     assert Assignment.objects.count() == 1
     # invitees without a participant id get anonymous workers of their own
     anon = links.assignment_from_link(signed_of(start(other, pub)))
-    assert anon.worker.external_id.startswith("anon-") and Assignment.objects.count() == 2
+    assert worker_of(anon).external_id.startswith("anon-") and Assignment.objects.count() == 2
     assert start(Client(), pub, pid="bad id!").status_code == 400
 
 
@@ -184,7 +185,7 @@ def test_per_worker_limit_blocked_and_qualification(crowd_settings):
     res = start(c, pub2, pid="P1")
     assert res.status_code == 403 and b"limit of 1" in res.content
     # blocked
-    Worker.objects.filter(external_id="P1").update(blocked=True)
+    set_blocked(Worker.objects.filter(external_id="P1").values_list("annotator_id", flat=True), True)
     CrowdPolicy.objects.filter(project=first.scene.project).update(max_assignments_per_worker=10)
     assert start(c, pub2, pid="P1").status_code == 403
     assert start(c, pub1, pid="P1").status_code == 403  # not even back into the assignment it had
@@ -216,7 +217,7 @@ def test_closed_publication_refuses(crowd_settings):
 
 def _submitted(task, **qa) -> Assignment:
     worker = Worker.objects.create(external_id=f"w{Assignment.objects.count()}")
-    a = Assignment.objects.create(task=task, worker=worker, status=Assignment.Status.SUBMITTED,
+    a = Assignment.objects.create(task=task, annotator=worker.annotator, status=Assignment.Status.SUBMITTED,
                                   submitted_at=timezone.now(), **qa)
     return a
 

@@ -10,7 +10,7 @@ from tasks.models import Assignment
 from tests.platform.fixtures import worker_database_url
 from tests.platform.test_crowd_fixtures import crowd_settings, make_task  # noqa: F401
 from workers.actions.publishing import publish_project
-from workers.jobs import BEAT_SCHEDULE
+from sane_platform.celery import BEAT_SCHEDULE
 from workers.models import CrowdAssignment, Payment, Publication, Worker
 
 
@@ -25,7 +25,7 @@ def test_scheduled_jobs_are_registered():
 
 def _submitted(pub, name, **qa):
     worker = Worker.objects.create(external_id=name)
-    a = Assignment.objects.create(task=pub.task, worker=worker, status=Assignment.Status.SUBMITTED,
+    a = Assignment.objects.create(task=pub.task, annotator=worker.annotator, status=Assignment.Status.SUBMITTED,
                                   submitted_at=timezone.now(), **qa)
     CrowdAssignment.objects.create(assignment=a, publication=pub, external_id=f"b-{name}", submitted_at=timezone.now())
     return a

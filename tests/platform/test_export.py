@@ -124,7 +124,7 @@ def test_tracks_continue_across_task_boundaries(kitti_qa, tmp_path):
     second = AnnotationTask.objects.create(scene=task.scene, frame_start=6, frame_end=11, gold_frames=[6, 9],
                                            assignments_wanted=3)
     for a in kitti_qa["assignments"].values():
-        b = Assignment.objects.create(task=second, worker=a.worker, status=Assignment.Status.SUBMITTED)
+        b = Assignment.objects.create(task=second, annotator=a.annotator, status=Assignment.Status.SUBMITTED)
         Box.objects.filter(assignment=a, frame__index__gte=6).update(assignment=b)
     for t in (task.pk, second.pk):
         run_task_qa(t)

@@ -44,7 +44,7 @@ def published(task, hit_id=HIT_ID, reward=50) -> Publication:
 
 def crowd_assignment(pub, assignment_id, worker_id, status=Assignment.Status.SUBMITTED) -> Assignment:
     worker, _ = Worker.objects.get_or_create(backend="mturk", external_id=worker_id)
-    a = Assignment.objects.create(task=pub.task, worker=worker, status=status)
+    a = Assignment.objects.create(task=pub.task, annotator=worker.annotator, status=status)
     CrowdAssignment.objects.create(assignment=a, publication=pub, external_id=assignment_id,
                                    submit_to="https://workersandbox.mturk.com")
     return a

@@ -6,11 +6,12 @@ from urllib.parse import urlencode
 
 import pytest
 
+from tasks.actions.annotators import set_blocked
 from tasks.models import Assignment
 from tests.platform.test_crowd_fixtures import REFERENCE, crowd_settings, make_task, same_page  # noqa: F401
 from workers import links
 from workers.actions.submission import on_assignment_submitted
-from workers.models import CrowdAssignment, Publication, Worker
+from workers.models import CrowdAssignment, Publication, Worker, worker_of
 
 pytestmark = pytest.mark.django_db
 HIT_ID = "3AQN9REUTFGXCRWFMS2Q7QA2SRUDYF"
@@ -68,7 +69,7 @@ def test_accept_makes_one_assignment_and_opens_the_tool(client, pub):
     assert_framed_by_mturk_only(res)
     signed = res["Location"].rstrip("/").rsplit("/", 1)[-1]
     assignment = links.assignment_from_link(signed)
-    assert assignment.worker.backend == "mturk" and assignment.worker.external_id == "W1"
+    assert worker_of(assignment).backend == "mturk" and worker_of(assignment).external_id == "W1"
     crowd = assignment.crowd
     assert crowd.external_id == "A1" and crowd.submit_to == SANDBOX and crowd.publication == pub
     # MTurk reloads the frame: the same assignment, nothing new
@@ -82,7 +83,7 @@ def test_an_assignment_id_is_bound_to_its_worker(client, pub):
     res = client.get(url(pub, **accepted(pub, worker="W2")))
     assert res.status_code == 403 and b"another worker" in res.content
     assert "/annotate/" not in res.content.decode()
-    assert not Assignment.objects.filter(worker__external_id="W2").exists()
+    assert not Assignment.objects.filter(annotator__worker__external_id="W2").exists()
 
 
 @pytest.mark.parametrize("change, expected", [
@@ -101,7 +102,7 @@ def test_bad_parameters_are_refused(client, pub, change, expected):
 
 
 def test_blocked_worker_is_refused(client, pub):
-    Worker.objects.create(backend="mturk", external_id="W1", blocked=True)
+    set_blocked([Worker.objects.create(backend="mturk", external_id="W1").annotator_id], True)
     res = client.get(url(pub, **accepted(pub)))
     assert res.status_code == 403 and not Assignment.objects.exists()
 
@@ -116,7 +117,7 @@ def test_returned_hit_accepted_again_voids_the_old_assignment(client, pub):
     client.get(url(pub, **accepted(pub, assignment="A1")))
     client.get(url(pub, **accepted(pub, assignment="A2")))
     old, new = (CrowdAssignment.objects.get(external_id=x).assignment for x in ("A1", "A2"))
-    assert old.status == "expired" and new.status == "assigned" and old.worker == new.worker
+    assert old.status == "expired" and new.status == "assigned" and old.annotator == new.annotator
 
 
 def test_submit_posts_to_turk_submit_to(client, pub):

@@ -18,11 +18,12 @@ from django.core.management import call_command
 from sane.metrics import summarize_ious
 from sane.qa import aggregate
 from tasks.actions.qa import accept_boxes, run_task_qa
-from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox, Scene
-from tasks.qa import IDLE_GAP_S, annotation_time, is_complete, own_annotation_time
+from tasks.models import AnnotationEvent, AnnotationTask, Annotator, Assignment, Box, ConsensusBox, QAReport, ReferenceBox, Scene
+from tasks.qa import is_complete
+from tasks.timing import IDLE_AFTER_S, active_seconds, annotation_time
 from tasks.reports import build_report
 from tests.platform.fixtures import media_dir  # noqa: F401
-from workers.models import Worker
+from workers.models import TrustChange, Worker
 
 GOOD = dict(pos=0.04, size=0.03, yaw=0.01, miss=0.0, spurious=0, switch=False, seconds=10.0)
 CARELESS = dict(pos=0.45, size=0.25, yaw=0.12, miss=0.3, spurious=2, switch=True, seconds=4.0)
@@ -72,7 +73,7 @@ def kitti_qa(kitti_tracking_dir, media_dir, db):
     subs, assignments = {}, {}
     for n, (name, profile) in enumerate(PROFILES):
         worker = Worker.objects.create(external_id=name, display_name=name)
-        a = Assignment.objects.create(task=task, worker=worker, status=Assignment.Status.SUBMITTED, tool_config="all",
+        a = Assignment.objects.create(task=task, annotator=worker.annotator, status=Assignment.Status.SUBMITTED, tool_config="all",
                                       submitted_at=T0)
         items = simulate(refs_by_frame, profile, rng, offset=100 * (n + 1))
         clock = T0
@@ -150,7 +151,7 @@ def test_report_agrees_with_engine_and_ranks_careless_last(kitti_qa):
     assert rep["table3"][0]["settings"]["all (crowd)"]["mean_iou"] == pytest.approx(pooled["mean_iou"], abs=1e-12)
 
     # trust follows the gold results and agreement
-    trust = {w.external_id: w.trust_score for w in Worker.objects.all()}
+    trust = {w.external_id: w.annotator.trust for w in Worker.objects.select_related("annotator")}
     assert trust["carl"] < 0.5 < min(trust["alice"], trust["bob"])
     task.refresh_from_db()
     assert task.status == AnnotationTask.Status.COMPLETE
@@ -161,12 +162,12 @@ def test_running_qa_twice_changes_nothing(kitti_qa):
     task = kitti_qa["task"]
     run_task_qa(task.pk)
     snapshot = (QAReport.objects.count(), ConsensusBox.objects.count(),
-                sorted(Worker.objects.values_list("external_id", "trust_score")),
+                sorted(Worker.objects.values_list("external_id", "annotator__trust")),
                 sorted(Assignment.objects.values_list("pk", "agreement_iou", "gold_iou", "gold_recall")))
     again = run_task_qa(task.pk)
     assert again["skipped"]
     assert snapshot == (QAReport.objects.count(), ConsensusBox.objects.count(),
-                        sorted(Worker.objects.values_list("external_id", "trust_score")),
+                        sorted(Worker.objects.values_list("external_id", "annotator__trust")),
                         sorted(Assignment.objects.values_list("pk", "agreement_iou", "gold_iou", "gold_recall")))
     # approving an assignment does not make the report stale
     Assignment.objects.filter(pk=kitti_qa["assignments"]["alice"].pk).update(status=Assignment.Status.APPROVED)
@@ -176,18 +177,26 @@ def test_running_qa_twice_changes_nothing(kitti_qa):
     Box.objects.filter(pk=box.pk).update(x=box.x + 0.3)
     out = run_task_qa(task.pk)
     assert not out.get("skipped") and QAReport.objects.filter(task=task).count() == 2
-    assert sorted(Worker.objects.values_list("external_id", "trust_score")) == snapshot[2]
+    assert sorted(Worker.objects.values_list("external_id", "annotator__trust")) == snapshot[2]
+    assert TrustChange.objects.count() == 3  # one per assignment, from the first report
+    # the crowd's periodic policy run finds nothing left to move
+    from workers.jobs import apply_approval_policy
+
+    assert apply_approval_policy(task_id=task.pk)["trust_moved"] == 0
+    assert sorted(Worker.objects.values_list("external_id", "annotator__trust")) == snapshot[2]
 
 
 @pytest.mark.django_db
 def test_trust_weights_the_next_tasks_consensus(kitti_qa):
     task = kitti_qa["task"]
-    Worker.objects.filter(external_id="carl").update(trust_score=0.01)
-    Worker.objects.filter(external_id__in=["alice", "bob"]).update(trust_score=0.9)
+    Annotator.objects.filter(worker__external_id="carl").update(trust=0.01)
+    Annotator.objects.filter(worker__external_id__in=["alice", "bob"]).update(trust=0.9)
     run_task_qa(task.pk)
     data = QAReport.objects.get(task=task).data
     carl = str(kitti_qa["assignments"]["carl"].pk)
-    assert data["trust_update"]["before"][carl] == pytest.approx(0.01)
+    change = TrustChange.objects.get(assignment_id=int(carl))
+    assert change.before == pytest.approx(0.01) and change.report.task_id == task.pk
+    assert data["assignments"][carl]["trust"] == pytest.approx(0.01)
     trust = {w: 0.9 for w in kitti_qa["subs"]}
     trust[carl] = 0.01
     expected = aggregate(kitti_qa["subs"], reference=kitti_qa["reference"], trust=trust, gold_frames=GOLD)
@@ -196,25 +205,23 @@ def test_trust_weights_the_next_tasks_consensus(kitti_qa):
 
 @pytest.mark.django_db
 def test_time_per_object_sources(kitti_qa):
+    """One rule for the tool, QA and reports: the event timeline, else active_seconds, else timestamps."""
     a = kitti_qa["assignments"]["alice"]
     boxes = list(Box.objects.filter(assignment=a))
+    n = len(boxes)
     t = annotation_time(a, boxes)
-    assert t["objects"] == len(boxes) and t["per_object"] > 0
-    if t["source"] == "annotation_tool":  # the tool's own timing: active time over the live boxes
-        from tasks.actions.annotation import timing_summary
-
-        assert t["seconds"] == pytest.approx(timing_summary(a)["active_seconds"])
-    t = own_annotation_time(a, boxes)
-    assert t["source"] == "events" and t["per_object"] == pytest.approx(10.0) and t["objects"] == len(boxes)
+    # each box: created, edited 10 s later, the next one 3 s after that (every gap under the idle limit)
+    assert t["source"] == "events" and t["objects"] == n
+    assert t["seconds"] == pytest.approx(10.0 * n + 3.0 * (n - 1)) == pytest.approx(active_seconds(a))
     AnnotationEvent.objects.filter(assignment=a).delete()
     Assignment.objects.filter(pk=a.pk).update(active_seconds=120.0)
     a.refresh_from_db()
-    t = own_annotation_time(a, boxes)
-    assert t["source"] == "active_seconds" and t["per_object"] == pytest.approx(120.0 / len(boxes))
+    t = annotation_time(a, boxes)
+    assert t["source"] == "active_seconds" and t["per_object"] == pytest.approx(120.0 / n)
     Assignment.objects.filter(pk=a.pk).update(active_seconds=0.0)
     a.refresh_from_db()
     Box.objects.filter(assignment=a).update(created_at=T0, updated_at=T0 + dt.timedelta(seconds=7))
-    t = own_annotation_time(a, list(Box.objects.filter(assignment=a)))
+    t = annotation_time(a, list(Box.objects.filter(assignment=a)))
     assert t["source"] == "box_timestamps" and t["per_object"] == pytest.approx(7.0)
 
 
@@ -225,8 +232,8 @@ def test_idle_time_is_clipped(kitti_qa):
     AnnotationEvent.objects.filter(assignment=a).delete()
     for s in (0, 5, 3600 + 5, 3600 + 9):  # an hour's pause in the middle
         AnnotationEvent.objects.create(assignment=a, box=box, kind="box_edit", client_time=T0 + dt.timedelta(seconds=s))
-    t = own_annotation_time(a, [box])
-    assert t["seconds"] == pytest.approx(5 + IDLE_GAP_S + 4)
+    t = annotation_time(a, [box])
+    assert t["seconds"] == pytest.approx(5 + IDLE_AFTER_S + 4)
 
 
 @pytest.mark.django_db

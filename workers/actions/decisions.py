@@ -9,7 +9,7 @@ A failure is recorded on the row and raised to the caller, never swallowed.
 from __future__ import annotations
 
 import logging
-from typing import Callable
+from collections.abc import Callable
 
 from django.db import transaction
 from django.db.models import F
@@ -18,7 +18,7 @@ from django.utils import timezone
 from tasks.models import Assignment
 from workers.backends.base import CrowdBackend
 from workers.errors import CrowdError, CrowdRequestError
-from workers.models import CrowdAssignment, Payment
+from workers.models import CrowdAssignment, Payment, worker_of
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ def _backend(crowd: CrowdAssignment, backend: CrowdBackend | None) -> CrowdBacke
 
 def _locked_crowd(assignment: Assignment) -> CrowdAssignment:
     crowd = CrowdAssignment.objects.select_for_update(of=("self",)) \
-        .select_related("publication", "assignment__worker").filter(assignment_id=assignment.pk).first()
+        .select_related("publication", "assignment__annotator").filter(assignment_id=assignment.pk).first()
     if crowd is None:
         raise CrowdError(f"assignment {assignment.pk} did not come from a crowd backend")
     return crowd
@@ -90,7 +90,7 @@ def approve(assignment: Assignment, feedback: str = "", by: str = "policy", reas
         pub = crowd.publication
         payment, _ = Payment.objects.get_or_create(
             key=reward_key(assignment),
-            defaults={"kind": Payment.Kind.REWARD, "worker_id": current.worker_id, "assignment": current,
+            defaults={"kind": Payment.Kind.REWARD, "worker": worker_of(current), "assignment": current,
                       "backend": pub.backend, "sandbox": pub.sandbox, "amount_cents": pub.reward_cents,
                       "fee_cents": pub.fee_cents, "reason": "reward for the approved assignment",
                       "note": "" if pub.backend == "mturk" else "ledger: paid out through the marketplace"})
@@ -169,13 +169,13 @@ def send_bonus(assignment: Assignment, amount_cents: int, reason: str, label: st
         pub = crowd.publication
         payment, _ = Payment.objects.get_or_create(
             key=bonus_key(assignment, label),
-            defaults={"kind": Payment.Kind.BONUS, "worker_id": current.worker_id, "assignment": current,
+            defaults={"kind": Payment.Kind.BONUS, "worker": worker_of(current), "assignment": current,
                       "backend": pub.backend, "sandbox": pub.sandbox, "amount_cents": int(amount_cents),
                       "fee_cents": fee_backend(pub.backend, pub.sandbox).fee_cents(int(amount_cents), 1),
                       "reason": reason})
     if payment.status == Payment.Status.SENT:
         return payment
-    worker_id = crowd.assignment.worker.external_id
+    worker_id = worker_of(crowd.assignment).external_id
     return _send(payment, lambda: _backend(crowd, backend).bonus(worker_id, crowd.external_id, payment.amount_cents,
                                                                  payment.reason, payment.key))
 

@@ -42,7 +42,8 @@ def _check_worker(worker: Worker, pub: Publication, policy: CrowdPolicy) -> None
     if worker.blocked:
         raise Refused("this worker account may not take tasks")
     project = pub.task.scene.project
-    taken = Assignment.objects.filter(worker=worker, task__scene__project=project, status__in=HOLDS_SLOT).count()
+    taken = Assignment.objects.filter(annotator_id=worker.annotator_id, task__scene__project=project,
+                                      status__in=HOLDS_SLOT).count()
     if taken >= policy.max_assignments_per_worker:
         raise Refused(f"you have reached the limit of {policy.max_assignments_per_worker} assignments in this project")
     if policy.required_qualification and not QualificationResult.objects.filter(
@@ -67,15 +68,15 @@ def start_builtin(publication: Publication, worker: Worker) -> Assignment:
     pub = _open_publication(publication, "builtin")
     if worker.blocked:
         raise Refused("this worker account may not take tasks")
-    mine = Assignment.objects.filter(task=pub.task, worker=worker).exclude(status=Assignment.Status.EXPIRED) \
-        .order_by("-created_at").first()
+    mine = Assignment.objects.filter(task=pub.task, annotator_id=worker.annotator_id) \
+        .exclude(status=Assignment.Status.EXPIRED).order_by("-created_at").first()
     if mine is not None:
         _touch(worker)
         return mine
     policy = CrowdPolicy.for_project(pub.task.scene.project)
     _check_worker(worker, pub, policy)
     _check_slot(pub)
-    assignment = Assignment.objects.create(task=pub.task, worker=worker)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator)
     CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=f"b-{secrets.token_hex(8)}")
     _touch(worker)
     return assignment
@@ -114,17 +115,17 @@ def _accept_mturk(publication, assignment_id, worker_id, hit_id, submit_origin) 
     existing = CrowdAssignment.objects.select_related("assignment").filter(publication=pub,
                                                                            external_id=assignment_id).first()
     if existing is not None:
-        if existing.assignment.worker_id != worker.pk:
+        if existing.assignment.annotator_id != worker.annotator_id:
             raise Refused("this assignment belongs to another worker")
         _touch(worker)
         return existing.assignment
     policy = CrowdPolicy.for_project(pub.task.scene.project)
     # a worker who returned the HIT and accepted it again gets a new AssignmentId: the old one is void
-    Assignment.objects.filter(task=pub.task, worker=worker, crowd__publication=pub,
+    Assignment.objects.filter(task=pub.task, annotator_id=worker.annotator_id, crowd__publication=pub,
                               status__in=[Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS]) \
         .update(status=Assignment.Status.EXPIRED)
     _check_worker(worker, pub, policy)
-    assignment = Assignment.objects.create(task=pub.task, worker=worker)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator)
     CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=assignment_id,
                                    submit_to=submit_origin, remote_status="Accepted")
     _touch(worker)

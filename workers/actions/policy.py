@@ -19,7 +19,7 @@ from tasks.models import Assignment
 from workers.actions import decisions
 from workers.backends.base import CrowdBackend
 from workers.errors import CrowdError
-from workers.models import CrowdAssignment, CrowdPolicy, QualificationResult
+from workers.models import CrowdAssignment, CrowdPolicy, QualificationResult, worker_of
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +67,7 @@ def judge(assignment: Assignment, policy: CrowdPolicy, now=None) -> Verdict:
     ) if r]
     if fails:
         return Verdict("reject" if policy.auto_reject else "hold", fails)
-    worker = assignment.worker
+    worker = worker_of(assignment)
     if worker is not None and worker.trust_score < policy.min_trust:
         return Verdict("hold", [f"trust score {worker.trust_score:.2f} < {policy.min_trust:.2f}"])
     if not policy.auto_approve:
@@ -81,11 +81,12 @@ def judge(assignment: Assignment, policy: CrowdPolicy, now=None) -> Verdict:
 
 def record_gold_qualification(assignment: Assignment, policy: CrowdPolicy) -> None:
     """The worker's 'gold' standing in the project, from their latest gold-scored assignment."""
-    if assignment.worker_id is None or assignment.gold_iou is None:
+    worker = worker_of(assignment)
+    if worker is None or assignment.gold_iou is None:
         return
     passed = assignment.gold_iou >= policy.min_gold_iou and (assignment.gold_recall or 0.0) >= policy.min_gold_recall
     QualificationResult.objects.update_or_create(
-        worker_id=assignment.worker_id, project=policy.project, name="gold",
+        worker=worker, project=policy.project, name="gold",
         defaults={"passed": passed, "score": assignment.gold_iou, "source_assignment": assignment})
 
 
@@ -114,7 +115,7 @@ def apply_policy(assignment: Assignment, policy: CrowdPolicy | None = None,
 def apply_policy_to_submitted(project=None, task=None, backend: CrowdBackend | None = None) -> dict:
     """The policy over every undecided submitted crowd assignment; a failure is recorded and reported."""
     qs = Assignment.objects.filter(status=Assignment.Status.SUBMITTED, crowd__decision=CrowdAssignment.Decision.NONE) \
-        .select_related("task__scene__project", "worker").order_by("pk")
+        .select_related("task__scene__project", "annotator").order_by("pk")
     if project is not None:
         qs = qs.filter(task__scene__project=project)
     if task is not None:

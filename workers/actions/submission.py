@@ -55,8 +55,8 @@ def on_assignment_submitted(assignment: Assignment) -> dict:
             changed.append("completion_code")
         if changed:
             crowd.save(update_fields=changed)
-        if assignment.worker_id:
-            Worker.objects.filter(pk=assignment.worker_id).update(last_seen_at=timezone.now())
+        if assignment.annotator_id:
+            Worker.objects.filter(annotator_id=assignment.annotator_id).update(last_seen_at=timezone.now())
     if backend == "mturk":
         return {"backend": "mturk", "post_to": crowd.submit_to.rstrip("/") + "/mturk/externalSubmit",
                 "fields": {"assignmentId": crowd.external_id, "sane_saved": "1"},

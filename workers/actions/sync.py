@@ -16,7 +16,7 @@ from django.utils import timezone
 
 from tasks.models import Assignment
 from workers.backends.base import CrowdBackend, RemoteAssignment
-from workers.models import CrowdAssignment, Payment, Publication, Worker
+from workers.models import CrowdAssignment, Payment, Publication, Worker, worker_of
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +39,7 @@ def _record_remote_decision(crowd: CrowdAssignment, remote: RemoteAssignment) ->
         pub = crowd.publication
         payment, made = Payment.objects.get_or_create(
             key=f"reward-{assignment.pk}",
-            defaults={"kind": Payment.Kind.REWARD, "worker_id": assignment.worker_id, "assignment": assignment,
+            defaults={"kind": Payment.Kind.REWARD, "worker": worker_of(assignment), "assignment": assignment,
                       "backend": pub.backend, "sandbox": pub.sandbox, "amount_cents": pub.reward_cents,
                       "fee_cents": pub.fee_cents, "reason": "reward for the approved assignment",
                       "status": Payment.Status.SENT, "sent_at": now, "note": "approved at the backend"})
@@ -68,7 +68,7 @@ def _record_remote_decision(crowd: CrowdAssignment, remote: RemoteAssignment) ->
 def _unknown(pub: Publication, remote: RemoteAssignment) -> CrowdAssignment:
     """An assignment the backend knows and we do not (the page never loaded, or lost data): made visible."""
     worker, _ = Worker.objects.get_or_create(backend=pub.backend, external_id=remote.worker_id or "unknown")
-    assignment = Assignment.objects.create(task=pub.task, worker=worker)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator)
     return CrowdAssignment.objects.create(
         assignment=assignment, publication=pub, external_id=remote.external_id, remote_status=remote.status,
         decision=CrowdAssignment.Decision.HELD, decided_by="sync", decided_at=timezone.now(),

@@ -25,12 +25,12 @@ class BuiltinBackend(CrowdBackend):
         from workers.models import CrowdAssignment
 
         rows = CrowdAssignment.objects.filter(publication__backend=self.name, publication__external_id=external_id) \
-            .select_related("assignment__worker")
+            .select_related("assignment__annotator__worker")
         status = {"approved": "Approved", "rejected": "Rejected"}
-        return [RemoteAssignment(external_id=ca.external_id, worker_id=ca.assignment.worker.external_id,
+        return [RemoteAssignment(external_id=ca.external_id, worker_id=ca.assignment.annotator.worker.external_id,
                                  status=status.get(ca.assignment.status, "Submitted" if ca.submitted_at else ""),
                                  accepted_at=ca.created_at, submitted_at=ca.submitted_at)
-                for ca in rows if ca.assignment.worker_id]
+                for ca in rows if ca.assignment.annotator_id and hasattr(ca.assignment.annotator, "worker")]
 
     def approve(self, assignment_id: str, feedback: str = "") -> None:
         return None  # the ledger entry is the approval

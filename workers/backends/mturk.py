@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import re
 import time
-from datetime import date, datetime, timezone
+from datetime import UTC, date, datetime
 from xml.sax.saxutils import escape
 
 from workers import conf
@@ -86,8 +86,15 @@ class MTurkBackend(CrowdBackend):
 
     # --- the one place that talks to the service -------------------------------------------------
     def _call(self, method: str, **params) -> dict:
-        from botocore.exceptions import (BotoCoreError, ClientError, ConnectionClosedError, ConnectTimeoutError,
-                                         EndpointConnectionError, NoCredentialsError, ReadTimeoutError)
+        from botocore.exceptions import (
+            BotoCoreError,
+            ClientError,
+            ConnectionClosedError,
+            ConnectTimeoutError,
+            EndpointConnectionError,
+            NoCredentialsError,
+            ReadTimeoutError,
+        )
 
         op = "".join(part.capitalize() for part in method.split("_")).replace("Hit", "HIT")
         for attempt in range(self.retries + 1):
@@ -240,7 +247,7 @@ class MTurkBackend(CrowdBackend):
 
     def expire(self, external_id: str) -> None:
         # a time in the past expires the HIT now
-        self._call("update_expiration_for_hit", HITId=external_id, ExpireAt=datetime(2015, 1, 1, tzinfo=timezone.utc))
+        self._call("update_expiration_for_hit", HITId=external_id, ExpireAt=datetime(2015, 1, 1, tzinfo=UTC))
 
     def fee_cents(self, reward_cents: int, max_assignments: int) -> int:
         """MTurk's commission: 20 %, 40 % for HITs with 10 or more assignments, at least 1 cent."""

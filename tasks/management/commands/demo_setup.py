@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import os
 
-from django.core.management import call_command
-from django.core.management.base import BaseCommand
-
-from tasks.actions.tasks import create_tasks_for_scene
 from django.conf import settings
 from django.contrib.auth import get_user_model
+from django.core.management import call_command
+from django.core.management.base import BaseCommand
 from django.urls import reverse
 
+from tasks.actions.tasks import create_tasks_for_scene
 from tasks.models import AnnotationTask, Assignment, Project
 
 

@@ -31,7 +31,7 @@ class Command(BaseCommand):
         for pk, result in results.items():
             try:
                 result.get(timeout=timeout, propagate=True)
-            except Exception as exc:  # the job's own error is shown, not a traceback
+            except Exception as exc:  # noqa: BLE001 - the job's own error is shown, not a traceback
                 raise CommandError(f"scene {pk} failed: {exc}") from None
             row = Scene.objects.get(pk=pk)
             proposals = Proposal.objects.filter(frame__scene_id=pk).count()

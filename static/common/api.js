@@ -1,4 +1,6 @@
-// The API client: every call names the assignment; a worker sends its capability, staff their CSRF token.
+// The API client of both tools. The annotation tool's paths are relative to its assignment's API root
+// (cfg.api) and a worker sends its capability, staff their CSRF token; a path starting with "/" is used
+// as it is (the review page's frame data and points).
 
 export class NetworkError extends Error {}
 
@@ -11,8 +13,8 @@ export class ApiError extends Error {
 }
 
 export class Api {
-  constructor(cfg) {
-    this.base = cfg.api; // ends with "/"
+  constructor(cfg = {}) {
+    this.base = cfg.api || ""; // ends with "/"
     this.headers = {};
     if (cfg.capability) this.headers[cfg.capabilityHeader] = cfg.capability;
     if (cfg.csrfToken) this.headers["X-CSRFToken"] = cfg.csrfToken;

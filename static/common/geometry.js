@@ -1,4 +1,5 @@
-// Box maths in the engine's convention: [x, y, z, l, w, h, yaw], geometric centre, yaw about +z from +x.
+// Box maths in the engine's convention (sane/boxes.py): [x, y, z, l, w, h, yaw], geometric centre,
+// yaw about +z from +x. Shared by the annotation tool (static/annotate/) and the review page (static/review/).
 
 export const TAU = Math.PI * 2;
 
@@ -25,6 +26,13 @@ export function contains(box, x, y, z, margin = 0) {
   return Math.abs(lx) <= box[3] / 2 + margin && Math.abs(ly) <= box[4] / 2 + margin && Math.abs(lz) <= box[5] / 2 + margin;
 }
 
+// Where the heading handle of a box stands: 0.8 m ahead of its front face, at its centre height.
+export const HANDLE_REACH = 0.8;
+export function handlePoint(box) {
+  const [x, y] = fromBox(box, box[3] / 2 + HANDLE_REACH, 0, 0);
+  return [x, y];
+}
+
 export function footprintContains(box, x, y, margin = 0) {
   const [lx, ly] = toBox(box, x, y, box[2]);
   return Math.abs(lx) <= box[3] / 2 + margin && Math.abs(ly) <= box[4] / 2 + margin;
@@ -37,13 +45,15 @@ export function bevBounds(box, margin = 0) {
   return [box[0] - hx, box[0] + hx, box[1] - hy, box[1] + hy];
 }
 
+// Bird's-eye corners [[x, y] * 4], counter-clockwise from front-right (sane.boxes.bev_corners).
+export function footprintCorners(box) {
+  const c = Math.cos(box[6]), s = Math.sin(box[6]), l = box[3] / 2, w = box[4] / 2;
+  return [[l, -w], [l, w], [-l, w], [-l, -w]].map(([u, v]) => [box[0] + c * u - s * v, box[1] + s * u + c * v]);
+}
+
 // Separating-axis test of two footprints (true when they overlap by more than a sliver).
 export function footprintsOverlap(a, b) {
-  const corners = (bx) => {
-    const c = Math.cos(bx[6]), s = Math.sin(bx[6]), l = bx[3] / 2, w = bx[4] / 2;
-    return [[l, w], [l, -w], [-l, -w], [-l, w]].map(([u, v]) => [bx[0] + c * u - s * v, bx[1] + s * u + c * v]);
-  };
-  const pa = corners(a), pb = corners(b);
+  const pa = footprintCorners(a), pb = footprintCorners(b);
   for (const yaw of [a[6], a[6] + Math.PI / 2, b[6], b[6] + Math.PI / 2]) {
     const ax = [Math.cos(yaw), Math.sin(yaw)];
     const proj = (pts) => pts.map(([x, y]) => x * ax[0] + y * ax[1]);

@@ -1,4 +1,6 @@
-// Decoder of the compact point payload (sane/payload.py): gzip of a header, int16 xyz, uint8 intensity.
+// Decoder of the compact point payload (sane/payload.py), for both the annotation tool and the review page:
+// gzip( "SANEPTS1" | uint32 N | float32 scale, ox, oy, oz | int16 xyz * N | uint8 intensity * N ).
+// Returns {count, positions (Float32Array xyz), intensity (Uint8Array)}.
 
 const MAGIC = "SANEPTS1";
 const HEADER_BYTES = 28; // 8 magic + uint32 N + float32 scale + float32 origin x, y, z

@@ -1,0 +1,152 @@
+// What each action of the hotkey table does: one handler per action name. The table in hotkeys.js
+// stays the single list of actions and keys (it drives the key handler and the help overlay);
+// this module fails to load when an action there has no handler here, or a handler no keys.
+
+import { fromBox, wrapYaw } from "../common/geometry.js";
+import { actionFor, HOTKEYS } from "./hotkeys.js";
+import { $, closeOverlays, keyOverlayOpen, openHelp, openOverlay, toast } from "./ui.js";
+
+const STEP = 0.05; // metres per key press
+const TURN = Math.PI / 180; // one degree
+
+// A handler that needs the selected box gets it: handler(app, box, arg).
+const onSelected = (handler) => (app, arg) => {
+  const sel = app.selected();
+  if (!sel) { toast("Select a box first (click it, or Tab)."); return; }
+  handler(app, sel, arg);
+};
+
+// action name -> handler(app, arg); arg is the hotkey's argument (hotkeys.js actionFor).
+export const ACTIONS = {
+  // Create
+  modeOneClick: (app) => app.setMode("oneclick"),
+  modeDraw: (app) => app.setMode("draw"),
+  modeSelect: (app) => app.setMode("select"),
+  acceptProposal: (app) => app.proposals.accept(),
+  acceptAllProposals: (app) => app.proposals.acceptAll(),
+  // Select
+  selectNext: (app, step) => {
+    const list = app.frameBoxes();
+    if (!list.length) return;
+    const i = list.findIndex((b) => b.uid === app.selectedUid);
+    app.select(list[(i + step + list.length) % list.length].uid);
+  },
+  escape: (app) => {
+    if (app.mode !== "select") app.setMode("select");
+    else if (app.proposals.highlighted) app.proposals.clearHighlight();
+    else app.select(null);
+  },
+  focus: onSelected((app, sel) => app.viewer.focus(sel.box)),
+  // Edit
+  move: onSelected((app, sel, [dx, dy, dz]) => {
+    const [x, y, z] = fromBox(sel.box, dx * STEP, dy * STEP, dz * STEP);
+    app.edit(sel.uid, { box: [x, y, z, ...sel.box.slice(3)] }, "move", `key:${sel.uid}`);
+  }),
+  rotate: onSelected((app, sel, turns) => {
+    const b = sel.box.slice();
+    b[6] = wrapYaw(b[6] + turns * TURN);
+    app.edit(sel.uid, { box: b }, "rotate", `key:${sel.uid}`);
+  }),
+  resize: onSelected((app, sel, grow) => {
+    const b = sel.box.slice();
+    for (let k = 0; k < 3; k++) b[3 + k] = Math.max(0.1, b[3 + k] + grow[k] * STEP);
+    app.edit(sel.uid, { box: b }, "resize", `key:${sel.uid}`);
+  }),
+  refit: (app) => app.tools.serverFit("refit"),
+  height: (app) => app.tools.serverFit("height"),
+  setClass: onSelected((app, sel, k) => {
+    const name = app.ontology[k];
+    if (!name) return;
+    app.lastClass = name;
+    app.edit(sel.uid, { class_name: name }, `class ${name}`);
+  }),
+  editTrack: onSelected(() => { $("sel-track").focus(); $("sel-track").select(); }),
+  lock: onSelected((app, sel) => app.edit(sel.uid, { locked: !sel.locked }, sel.locked ? "unlock" : "lock")),
+  delete: onSelected((app, sel) => {
+    if (sel.locked) { toast("This box is locked: press L to unlock it first."); return; }
+    app.edit(sel.uid, { deleted: true }, `delete ${sel.class_name} #${sel.track_id}`);
+    app.select(null);
+  }),
+  // Frames
+  nextFrame: (app) => app.frames.next(),
+  prevFrame: (app) => app.frames.prev(),
+  retrack: (app) => app.frames.retrack(),
+  // History
+  undo: (app) => app.undo(),
+  redo: (app) => app.redo(),
+  // View
+  colorMode: (app) => app.settingsPanel.change({ color_mode: app.settings.color_mode === "height" ? "intensity" : "height" }),
+  pointSize: (app, step) => app.settingsPanel.change({ point_size: Math.min(8, Math.max(0.5, app.settings.point_size + step * 0.5)) }),
+  toggleProposals: (app) => app.settingsPanel.change({ show_proposals: !app.settings.show_proposals }),
+  settings: () => openOverlay("settings"),
+  help: () => openHelp(),
+  // Finish
+  submit: (app) => app.submitFlow.open(),
+};
+
+const tabled = new Set(HOTKEYS.map((h) => h.action));
+const missing = [...tabled].filter((a) => !(a in ACTIONS)), unkeyed = Object.keys(ACTIONS).filter((a) => !tabled.has(a));
+if (missing.length || unkeyed.length) throw new Error(`hotkeys.js and actions.js disagree: no handler for [${missing}], no keys for [${unkeyed}]`);
+
+export function runAction(app, action, arg) {
+  const handler = ACTIONS[action];
+  if (handler) handler(app, arg);
+}
+
+// Toolbar and sidebar buttons that run an action of the table.
+const BUTTONS = {
+  "btn-prev": "prevFrame", "btn-next": "nextFrame", "btn-undo": "undo", "btn-redo": "redo", "btn-settings": "settings",
+  "btn-help": "help", "btn-submit": "submit", "btn-refit": "refit", "btn-height": "height", "btn-lock": "lock",
+  "btn-delete": "delete", "btn-accept-all": "acceptAllProposals",
+};
+
+export function bindToolbar(app) {
+  for (const [id, action] of Object.entries(BUTTONS)) $(id).onclick = () => app.run(action);
+}
+
+// The keyboard: hotkeys.js maps a key to an action; C is special (press: one-click mode, or hold it and click).
+export class Keys {
+  constructor(app) {
+    this.app = app;
+    this.cHeld = false; // C is down: a click one-clicks
+    this.cHeldUsed = false; // ... and it did: on release, back to the mode before
+    this.modeBeforeC = null;
+  }
+
+  bind() {
+    window.addEventListener("keydown", (e) => this.down(e));
+    window.addEventListener("keyup", (e) => this.up(e));
+  }
+
+  down(e) {
+    const app = this.app;
+    const tag = (e.target && e.target.tagName) || "";
+    if (["INPUT", "SELECT", "TEXTAREA"].includes(tag)) {
+      if (e.key === "Escape" || e.key === "Enter") e.target.blur();
+      return;
+    }
+    app.session.activity();
+    if (keyOverlayOpen()) {
+      if (e.key === "Escape" || (e.key === "?" && !$("help").hidden)) { e.preventDefault(); closeOverlays(); }
+      return;
+    }
+    if (e.key.toLowerCase() === "c" && !e.ctrlKey && !e.metaKey && !e.altKey) {
+      e.preventDefault();
+      if (e.repeat) return;
+      if (app.mode !== "oneclick") { this.modeBeforeC = app.mode; app.setMode("oneclick"); this.cHeld = true; this.cHeldUsed = false; }
+      else app.setMode("select");
+      return;
+    }
+    const a = actionFor(e);
+    if (!a) return;
+    e.preventDefault();
+    app.run(a[0], a[1]);
+  }
+
+  up(e) {
+    if (e.key.toLowerCase() === "c" && this.cHeld) {
+      this.cHeld = false;
+      if (this.cHeldUsed) this.app.setMode(this.modeBeforeC || "select"); // held C + click: back to the mode before
+    }
+  }
+}

@@ -1,0 +1,77 @@
+// The engine's tools in the page: one-click (a point -> the object's box), a box drawn by hand
+// (its height from the points under it), re-fit and height estimation of the selected box.
+
+import { NetworkError } from "../common/api.js";
+import { contains } from "../common/geometry.js";
+import { busy, toast } from "./ui.js";
+
+export class BoxTools {
+  constructor(app) { this.app = app; }
+
+  groundGuess() { return this.app.current ? this.app.current.ground : -1.7; }
+
+  createDrawn(box) {
+    const app = this.app;
+    if (!app.writable()) return;
+    const range = app.current.index.heightRange(box);
+    if (range && range[1] - range[0] > 0.3) { box[2] = (range[0] + range[1]) / 2; box[5] = Math.min(5, range[1] - range[0]); }
+    app.create({ frame: app.frame, track_id: app.store.nextTrackId(), class_name: app.lastClass, source: "manual",
+                 locked: false, deleted: false, box }, "draw a box");
+  }
+
+  // The highest point near the pointer in the bird's-eye view: what a click there means.
+  pointNearBev(clientX, clientY) {
+    const { viewer, current } = this.app;
+    const w = viewer.unproject("bev", clientX, clientY);
+    const r = Math.max(0.3, 6 * viewer.metresPerPixel("bev"));
+    const i = current.index.highestNear(w.x, w.y, r);
+    if (i < 0) return null;
+    const p = current.decoded.positions;
+    return [p[3 * i], p[3 * i + 1], p[3 * i + 2]];
+  }
+
+  async oneClickAt(p) {
+    const app = this.app, metrics = app.metrics;
+    if (!app.writable()) return;
+    if (!app.features.has("oneclick")) { toast("One-click is not part of this task: draw boxes with B."); return; }
+    const hit = app.frameBoxes().find((b) => contains(b.box, p[0], p[1], p[2], 0.05));
+    if (hit) { app.select(hit.uid); toast(`Already boxed: ${hit.class_name} #${hit.track_id}.`); return; }
+    const frame = app.frame, t0 = performance.now();
+    busy("One-click…");
+    let res;
+    try {
+      res = await app.api.post(`frames/${frame}/oneclick/`, { click: p });
+    } catch (err) {
+      busy(null);
+      toast(err instanceof NetworkError ? "One-click needs the server (offline). Draw the box with B instead." : err.message, "error");
+      return;
+    }
+    busy(null);
+    metrics.oneclick_fetch_ms.push(performance.now() - t0);
+    const timing = performance.getEntriesByType("resource").filter((e) => e.name.endsWith(`/frames/${frame}/oneclick/`)).pop();
+    if (timing && timing.responseStart) metrics.oneclick_wait_ms.push(timing.responseStart - timing.requestStart);
+    performance.clearResourceTimings();
+    if (!res.ok) { toast(`One-click: ${res.reason}.`); return; }
+    const cls = res.class_name && app.ontology.includes(res.class_name) ? res.class_name : app.lastClass;
+    app.create({ frame, track_id: app.store.nextTrackId(), class_name: cls, source: "one_click", locked: false,
+                 deleted: false, box: res.box }, "one-click");
+    await app.viewer.nextRender();
+    metrics.oneclick_ms.push(performance.now() - t0);
+    metrics.oneclick_server_ms.push(res.ms);
+  }
+
+  // G (kind "refit") and H (kind "height") on the selected box.
+  async serverFit(kind) {
+    const app = this.app;
+    const b = app.selected();
+    if (!b || !app.writable()) { if (!b) toast("Select a box first."); return; }
+    if (b.locked) { toast("This box is locked: press L to unlock it first."); return; }
+    busy(kind === "refit" ? "Re-fitting…" : "Estimating the height…");
+    try {
+      const res = await app.api.post(`frames/${b.frame}/${kind === "refit" ? "refit" : "estimate-height"}/`, { box: b.box, class_name: b.class_name });
+      app.edit(b.uid, { box: res.box }, kind === "refit" ? "re-fit" : "estimate height");
+    } catch (err) {
+      toast(err instanceof NetworkError ? "This needs the server (offline)." : err.message, "error");
+    } finally { busy(null); }
+  }
+}

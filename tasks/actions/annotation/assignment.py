@@ -1,0 +1,76 @@
+"""An assignment as the tool sees it: which tools it enables, whether it is open, its frames."""
+
+from __future__ import annotations
+
+import re
+
+from django.utils import timezone
+
+from sane.errors import InputError
+from tasks.actions.annotation.errors import Closed, FeatureDisabled, NotFound
+from tasks.models import Assignment, Frame
+
+OPEN_STATUSES = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS)
+FEATURES = ("draw", "oneclick", "tracking", "proposals")
+
+
+def tool_features(assignment: Assignment) -> list[str]:
+    """Tools enabled by ``tool_config``: ``all``, ``manual`` (drawing only, the paper's baseline),
+    or names joined by ``+`` (e.g. ``oneclick+tracking``); drawing is always there."""
+    cfg = (assignment.tool_config or "all").strip().lower()
+    if cfg in ("", "all"):
+        return list(FEATURES)
+    if cfg in ("manual", "baseline", "none"):
+        return ["draw"]
+    asked = set(re.split(r"[+,\s]+", cfg))
+    return [f for f in FEATURES if f == "draw" or f in asked]
+
+
+def require_feature(assignment: Assignment, feature: str) -> None:
+    if feature not in tool_features(assignment):
+        raise FeatureDisabled(f"{feature} is not enabled for this assignment (tool configuration "
+                              f"{assignment.tool_config!r})")
+
+
+def is_open(assignment: Assignment) -> bool:
+    return assignment.status in OPEN_STATUSES
+
+
+def ensure_open(assignment: Assignment) -> None:
+    if not is_open(assignment):
+        when = f" on {assignment.submitted_at:%Y-%m-%d %H:%M} UTC" if assignment.submitted_at else ""
+        raise Closed(f"This assignment is {assignment.get_status_display()}{when}: it can no longer be changed.")
+
+
+def frame_indices(assignment: Assignment) -> list[int]:
+    return list(range(assignment.task.frame_start, assignment.task.frame_end + 1))
+
+
+def assignment_frames(assignment: Assignment):
+    task = assignment.task
+    return Frame.objects.filter(scene_id=task.scene_id, index__gte=task.frame_start,
+                                index__lte=task.frame_end).order_by("index")
+
+
+def frame_in_range(assignment: Assignment, index) -> Frame:
+    try:
+        index = int(index)
+    except (TypeError, ValueError):
+        raise InputError(f"frame must be a frame index, got {index!r}") from None
+    task = assignment.task
+    if not task.frame_start <= index <= task.frame_end:
+        raise NotFound(f"frame {index} is not part of this assignment (frames {task.frame_start}-{task.frame_end})")
+    frame = Frame.objects.filter(scene_id=task.scene_id, index=index).first()
+    if frame is None:
+        raise NotFound(f"frame {index} does not exist in this scene")
+    return frame
+
+
+def open_assignment(assignment: Assignment) -> Assignment:
+    """The annotator opened the tool: an assigned assignment is now in progress."""
+    if assignment.status == Assignment.Status.ASSIGNED:
+        now = timezone.now()
+        Assignment.objects.filter(pk=assignment.pk, status=Assignment.Status.ASSIGNED).update(
+            status=Assignment.Status.IN_PROGRESS, started_at=now)
+        assignment.status, assignment.started_at = Assignment.Status.IN_PROGRESS, now
+    return assignment

@@ -1,0 +1,212 @@
+"""The engine on stored frames: one-click, re-fit, height, tracking to the next frame.
+
+It runs in-process: one-click and re-fit use a per-frame ``FrameContext`` kept in a small LRU
+cache, so only the first click on a frame pays for the segmentation and index.
+"""
+
+from __future__ import annotations
+
+import gzip
+import logging
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import fields as dc_fields
+
+import numpy as np
+from django.core.files.storage import default_storage
+
+from sane.errors import InputError
+from sane.oneclick import OneClickParams, build_context, estimate_height, fit_box_to_points, one_click
+from sane.segmentation.base import SegmentationResult
+from sane.tracking import Observation, TrackingParams, motion_only, track_next_frame
+from tasks.actions.annotation.assignment import frame_in_range, require_feature
+from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_id
+from tasks.actions.annotation.settings import TRACKERS, tool_settings
+from tasks.actions.frames import load_frame_points
+from tasks.models import Assignment, Box, Frame
+
+log = logging.getLogger(__name__)
+
+CONTEXT_CACHE_SIZE = 4
+
+_contexts: OrderedDict = OrderedDict()
+_contexts_lock = threading.Lock()
+_build_lock = threading.Lock()
+
+
+def _stored_segmentation(frame: Frame, n_points: int):
+    """The precomputed class ids of the frame (Frame.segmentation_file), or None."""
+    if not frame.segmentation_file:
+        return None
+    try:
+        with default_storage.open(frame.segmentation_file.name, "rb") as fh:
+            ids = np.frombuffer(gzip.decompress(fh.read()), dtype=np.int8).copy()
+    except (OSError, EOFError) as exc:
+        log.warning("segmentation file of frame %s unreadable (%s): segmenting again", frame.pk, exc)
+        return None
+    if ids.shape[0] != n_points:
+        log.warning("segmentation file of frame %s has %d ids for %d points: segmenting again",
+                    frame.pk, ids.shape[0], n_points)
+        return None
+    return SegmentationResult(ids, np.ones(n_points, dtype=np.float32), info={"segmenter": "precomputed"})
+
+
+def frame_context(frame: Frame):
+    """The one-click context of a frame, built once and kept in an LRU of CONTEXT_CACHE_SIZE frames."""
+    key = (frame.pk, frame.point_file.name, frame.segmentation_file.name or "")
+    with _contexts_lock:
+        if key in _contexts:
+            _contexts.move_to_end(key)
+            return _contexts[key]
+    with _build_lock:  # one build at a time; a second request for the same frame finds it built
+        with _contexts_lock:
+            if key in _contexts:
+                return _contexts[key]
+        points = load_frame_points(frame)
+        ctx = build_context(points, segmentation=_stored_segmentation(frame, points.shape[0]))
+        with _contexts_lock:
+            _contexts[key] = ctx
+            while len(_contexts) > CONTEXT_CACHE_SIZE:
+                _contexts.popitem(last=False)
+    return ctx
+
+
+def cached_frame_count() -> int:
+    with _contexts_lock:
+        return len(_contexts)
+
+
+def clear_context_cache() -> None:
+    with _contexts_lock:
+        _contexts.clear()
+
+
+def oneclick_params(assignment: Assignment, overrides: dict | None = None):
+    """The project's one-click parameters, the annotator's radius, then the request's overrides."""
+    data = dict(assignment.task.scene.project.oneclick_params or {})
+    data["radius"] = tool_settings(assignment)["oneclick_radius"]
+    data.update(overrides or {})
+    return OneClickParams.from_dict(data)
+
+
+def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dict | None = None) -> dict:
+    """The engine's one-click on a stored frame: {ok, reason, box, class_name, point_count, ms}."""
+    require_feature(assignment, "oneclick")
+    frame = frame_in_range(assignment, frame_index)
+    started = time.perf_counter()
+    cold = not _is_cached(frame)
+    ctx = frame_context(frame)
+    result = one_click(ctx, click, oneclick_params(assignment, overrides))
+    out = result.to_dict()
+    out.pop("indices")
+    out["point_count"] = int(result.indices.size)
+    out["context_cached"] = not cold
+    out["ms"] = round((time.perf_counter() - started) * 1000.0, 2)
+    if out["class_name"] is not None and out["class_name"] not in (assignment.task.scene.project.ontology or []):
+        out["class_name"] = None
+    _record(assignment, "oneclick", frame, data={"ok": result.ok, "reason": result.reason, "ms": out["ms"],
+                                                 "cold": cold})
+    return out
+
+
+def _is_cached(frame: Frame) -> bool:
+    key = (frame.pk, frame.point_file.name, frame.segmentation_file.name or "")
+    with _contexts_lock:
+        return key in _contexts
+
+
+def refit_box(assignment: Assignment, frame_index: int, box, class_name: str | None = None) -> list[float]:
+    """Re-fit a box the annotator moved to the points it holds (footprint, heading and height)."""
+    frame = frame_in_range(assignment, frame_index)
+    hint = clean_geometry(box)
+    ctx = frame_context(frame)
+    fitted = fit_box_to_points(ctx.points[:, :3], hint_box=hint, ground=ctx.ground, class_name=class_name,
+                               params=oneclick_params(assignment), visibility=ctx.range_image)
+    return [float(v) for v in clean_geometry(fitted)]
+
+
+def estimate_box_height(assignment: Assignment, frame_index: int, box) -> list[float]:
+    """Bottom on the ground, top at the highest point over the footprint; the footprint is kept."""
+    frame = frame_in_range(assignment, frame_index)
+    b = clean_geometry(box)
+    ctx = frame_context(frame)
+    return [float(v) for v in clean_geometry(estimate_height(ctx.points[:, :3], b, ctx.ground))]
+
+
+def tracking_params(assignment: Assignment):
+    data = dict(assignment.task.scene.project.tracking_params or {})
+    known = {f.name for f in dc_fields(TrackingParams)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise InputError(f"project tracking parameters not known to the engine: {unknown}")
+    return TrackingParams(**data)
+
+
+def _frame_time(frame: Frame, dt: float) -> float:
+    return float(frame.timestamp) if frame.timestamp is not None else frame.index * dt
+
+
+def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], method: str | None = None,
+                  obstacles=None) -> dict:
+    """Carry ``boxes`` ([{track_id, box}] of frame ``from_index``) to the next frame.
+
+    The annotator's earlier boxes of the same tracks feed the motion model (with the frames'
+    poses, so ego motion is not object motion). ``obstacles``: boxes already final in the next
+    frame (locked, or edited there): the tracker never moves them and keeps the others off them.
+    Returns {"to_frame", "method", "boxes": [{track_id, box}], "ms"}; nothing is stored.
+    """
+    method = method or tool_settings(assignment)["tracker"]
+    if method not in TRACKERS:
+        raise InputError(f"tracker must be one of {list(TRACKERS)}, got {method!r}")
+    if method != "copy":
+        require_feature(assignment, "tracking")
+    src = frame_in_range(assignment, from_index)
+    dst = frame_in_range(assignment, int(from_index) + 1)
+    started = time.perf_counter()
+    track_ids = [clean_track_id(b.get("track_id")) for b in boxes]
+    if len(set(track_ids)) != len(track_ids):
+        raise InputError("each track may appear once in the boxes to carry")
+    prev = np.array([clean_geometry(b.get("box")) for b in boxes]).reshape(-1, 7)
+    obst = np.array([clean_geometry(b) for b in (obstacles or [])]).reshape(-1, 7)
+    out = prev.copy()
+    if prev.shape[0] and method != "copy":
+        params = tracking_params(assignment)
+        scene = src.scene
+        poses = scene.has_poses
+        earlier = (Box.objects.filter(assignment=assignment, deleted=False, track_id__in=track_ids,
+                                      frame__scene_id=scene.pk, frame__index__lt=src.index,
+                                      frame__index__gte=src.index - params.max_history)
+                   .select_related("frame").order_by("frame__index"))
+        history: dict[int, list] = {t: [] for t in track_ids}
+        for row in earlier:
+            history[row.track_id].append(Observation(row.as_array(), _frame_time(row.frame, params.dt),
+                                                     row.frame.pose_array() if poses else None))
+        hist = [history[t] for t in track_ids]
+        common = dict(time_prev=_frame_time(src, params.dt), time_next=_frame_time(dst, params.dt))
+        pose_prev = src.pose_array() if poses else None
+        pose_next = dst.pose_array() if poses else None
+        if method == "motion":
+            out = motion_only(prev, hist, pose_prev, pose_next, params, **common)
+        else:
+            points = frame_context(dst).points if _is_cached(dst) else load_frame_points(dst)
+            out = track_next_frame(prev, hist, points, pose_prev, pose_next, params, method="guided",
+                                   obstacles=obst if obst.shape[0] else None, **common)
+    result = [{"track_id": t, "box": [float(v) for v in clean_geometry(b)]} for t, b in zip(track_ids, out)]
+    ms = round((time.perf_counter() - started) * 1000.0, 2)
+    _record(assignment, "track", dst, data={"method": method, "boxes": len(result), "ms": ms, "from": src.index})
+    return {"to_frame": dst.index, "method": method, "boxes": result, "ms": ms}
+
+
+def frame_proposals(assignment: Assignment, frame_index: int) -> list[dict]:
+    """The frame's precomputed proposals (automatic and tracked) of the newest model version."""
+    require_feature(assignment, "proposals")
+    frame = frame_in_range(assignment, frame_index)
+    version = frame.proposals.order_by("-id").values_list("model_version", flat=True).first()
+    if version is None:
+        return []
+    ontology = set(assignment.task.scene.project.ontology or [])
+    rows = frame.proposals.filter(model_version=version).order_by("kind", "ordinal")
+    return [{"id": p.pk, "kind": p.kind, "class_name": p.class_name if p.class_name in ontology else None,
+             "score": float(p.score), "point_count": p.point_count, "track_key": p.track_key,
+             "box": [float(v) for v in p.as_array()]} for p in rows]

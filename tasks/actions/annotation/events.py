@@ -1,0 +1,57 @@
+"""The browser's events (views, pauses, tool use): checked, stored once each, frames marked visited."""
+
+from __future__ import annotations
+
+from django.db import transaction
+
+from sane.errors import InputError
+from tasks.actions.annotation.assignment import assignment_frames, is_open
+from tasks.actions.annotation.boxes import _when
+from tasks.models import AnnotationEvent, Assignment, Box
+from tasks.timing import BOX_EVENT_KINDS
+
+
+def clean_events(assignment: Assignment, events: list[dict]) -> list[AnnotationEvent]:
+    """The browser's events as unsaved rows, new ones only (by uid); InputError on a bad one."""
+    frames = {f.index: f for f in assignment_frames(assignment)}
+    uids = [str(e.get("uid") or "") for e in events]
+    box_uids = {str(e.get("box")) for e in events if e.get("box")}
+    boxes = {str(b.uid): b for b in Box.objects.filter(assignment=assignment, uid__in=list(box_uids))} \
+        if box_uids else {}
+    known = set(AnnotationEvent.objects.filter(assignment=assignment, uid__in=[u for u in uids if u])
+                .values_list("uid", flat=True))
+    rows = []
+    for e, uid in zip(events, uids):
+        kind = str(e.get("kind") or "")
+        if not kind or len(kind) > 40:
+            raise InputError(f"event kind must be 1-40 characters, got {kind!r}")
+        if kind in BOX_EVENT_KINDS or kind in ("oneclick", "track", "submit"):
+            raise InputError(f"{kind} events are recorded by the server itself")
+        frame = frames.get(e.get("frame")) if e.get("frame") is not None else None
+        if e.get("frame") is not None and frame is None:
+            raise InputError(f"event frame {e.get('frame')!r} is not part of this assignment")
+        data = e.get("data") or {}
+        if not isinstance(data, dict):
+            raise InputError("event data must be an object")
+        if uid and uid in known:
+            continue
+        known.add(uid)
+        rows.append(AnnotationEvent(assignment=assignment, frame=frame, box=boxes.get(str(e.get("box"))), kind=kind,
+                                    data=data, client_time=_when(e.get("client_time")), uid=uid))
+    return rows
+
+
+def record_events(assignment: Assignment, events, rows: list[AnnotationEvent] | None = None) -> int:
+    """Store a batch of the browser's events (each once, by its uid); ``frame_view`` marks the
+    frame visited. Returns how many were new."""
+    rows = clean_events(assignment, events) if rows is None else rows
+    AnnotationEvent.objects.bulk_create(rows, ignore_conflicts=True)
+    visits = [r.frame.index for r in rows if r.kind == "frame_view" and r.frame is not None]
+    if visits and is_open(assignment):
+        with transaction.atomic():
+            row = Assignment.objects.select_for_update().get(pk=assignment.pk)
+            row.visited_frames = sorted(set(int(i) for i in row.visited_frames or []) | set(visits))
+            row.last_frame = visits[-1]
+            row.save(update_fields=["visited_frames", "last_frame"])
+        assignment.visited_frames, assignment.last_frame = row.visited_frames, row.last_frame
+    return len(rows)

@@ -1,0 +1,36 @@
+"""Writes to the work's annotator identities: made, renamed, trusted, blocked.
+
+The crowd calls these (its workers point at an ``Annotator``); the work only reads the rows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+from tasks.models import Annotator
+
+
+def ensure_annotator(annotator: Annotator | None, label: str) -> Annotator:
+    """The given identity, renamed to ``label`` if needed, or a new one."""
+    label = (label or "")[:200]
+    if annotator is None:
+        return Annotator.objects.create(label=label)
+    if annotator.label != label:
+        Annotator.objects.filter(pk=annotator.pk).update(label=label)
+        annotator.label = label
+    return annotator
+
+
+def set_trust(trust: Mapping[int, float]) -> None:
+    """Annotator id -> new trust in 0..1."""
+    for pk, value in trust.items():
+        if not 0.0 <= float(value) <= 1.0:
+            raise ValueError(f"trust {value!r} of annotator {pk} is outside 0..1")
+    for pk, value in trust.items():
+        Annotator.objects.filter(pk=pk).update(trust=float(value))
+
+
+def set_blocked(annotator_ids: Iterable[int], blocked: bool, reason: str = "") -> int:
+    """Block (or unblock) annotators: a blocked one can open no assignment. Returns rows changed."""
+    return Annotator.objects.filter(pk__in=list(annotator_ids)).update(
+        blocked=bool(blocked), blocked_reason=(reason if blocked else "")[:500])
