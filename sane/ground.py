@@ -55,7 +55,7 @@ class GroundModel:
     info: dict = field(default_factory=dict)
 
     @staticmethod
-    def flat(z: float = -SENSOR_HEIGHT) -> "GroundModel":
+    def flat(z: float = -SENSOR_HEIGHT) -> GroundModel:
         """A horizontal ground at height ``z`` (a fallback for frames with no ground returns)."""
         return GroundModel(np.zeros(2), 1000.0, np.full((1, 1), float(z)), np.zeros((1, 1), bool))
 

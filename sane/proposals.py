@@ -217,7 +217,8 @@ def link_tracks(boxes_per_frame, classes_per_frame, poses=None, timestamps=None,
                 model = live[key][1]
                 model.update(cur[c], times[t])
             live[key] = (t, model, classes_per_frame[t][c])
-            history.setdefault(key, []).append((t, cur[c].copy(), classes_per_frame[t][c], float(scores_per_frame[t][c])))
+            history.setdefault(key, []).append(
+                (t, cur[c].copy(), classes_per_frame[t][c], float(scores_per_frame[t][c])))
     filled: list[list[tuple]] = [[] for _ in range(n_frames)]
     for key, items in history.items():
         for (t0, b0, cls, s0), (t1, b1, _, s1) in zip(items, items[1:]):

@@ -6,8 +6,8 @@ pose and its reference labels. Points are loaded lazily so a large folder can be
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -64,13 +64,13 @@ class Labels:
     dontcare: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (K, 4) image boxes
 
     @staticmethod
-    def empty() -> "Labels":
+    def empty() -> Labels:
         return Labels(np.zeros((0, 7)), [], np.zeros(0, dtype=np.int64))
 
     def __len__(self) -> int:
         return int(self.boxes.shape[0])
 
-    def select(self, mask) -> "Labels":
+    def select(self, mask) -> Labels:
         idx = np.flatnonzero(np.asarray(mask))
         return Labels(
             self.boxes[idx],

@@ -1,1 +1,2 @@
-"""Benchmarks: each prints one JSON object as its last stdout line (keys in DESIGN.md)."""
+"""Benchmarks: each prints one JSON object as its last stdout line (keys in
+docs/architecture.md, "Evaluation protocol")."""

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from sane.iou import bev_iou
 from sane.metrics import (
     per_class_summary,
     percentile_ms,
@@ -20,7 +21,6 @@ from sane.metrics import (
     simulated_click,
     summarize_ious,
 )
-from sane.iou import bev_iou
 from sane.oneclick import OneClickParams, build_context, one_click
 
 DBSCAN_EPS = 0.45
@@ -43,8 +43,8 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
     ``segmenter``: a registered name or a Segmenter object (None: geometric). The click latency
     is one ``one_click`` call; the per-frame context (segmentation included) is timed apart as
     ``context_ms_p50``. An object whose simulated click finds no point, or whose click fails,
-    scores IoU 0. Returns the benchmark keys of DESIGN.md; with ``details`` also ``clicks``, one
-    record per scored object.
+    scores IoU 0. Returns the benchmark keys of docs/architecture.md ("Evaluation protocol"); with
+    ``details`` also ``clicks``, one record per scored object.
     """
     if segmenter is None or isinstance(segmenter, str):
         from sane.segmentation.base import get_segmenter

@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 
-from sane.metrics import scored_objects
 from sane.iou import bev_iou_matrix
+from sane.metrics import scored_objects
 from sane.proposals import MIN_SHOWN_SCORE, NO_SCORER, objectness, propose_frame
 from sane.segmentation.targets import in_image_regions
 

@@ -1,10 +1,10 @@
 """``python -m sane.bench tracking --data DIR [--steps 5]``: copy vs motion model vs guided.
 
-Protocol (DESIGN.md): for every reference track and frame t with a reference box at t and t+1, the
-tracker gets the reference boxes of frames <= t (all tracks of frame t together, so overlaps
-matter), the points of t+1 and the poses, and predicts t+1 (``iou_1``, ``recall_1``). Chained: from
-the reference at t it predicts t+1 ... t+K feeding its own output back, with no correction
-(``iou_K``, ``recall_K``, K = --steps).
+Protocol (docs/architecture.md, "Evaluation protocol"): for every reference track and frame t
+with a reference box at t and t+1, the tracker gets the reference boxes of frames <= t (all tracks
+of frame t together, so overlaps matter), the points of t+1 and the poses, and predicts t+1
+(``iou_1``, ``recall_1``). Chained: from the reference at t it predicts t+1 ... t+K feeding its own
+output back, with no correction (``iou_K``, ``recall_K``, K = --steps).
 
 Details this module decides:
 - Only frames that have a point cloud are used, and a step t -> t+1 only when both frame numbers
@@ -27,10 +27,10 @@ import time
 
 import numpy as np
 
-from sane.metrics import per_class_summary, summarize_ious
 from sane.boxes import points_in_boxes
 from sane.errors import InputError
 from sane.iou import bev_iou_paired
+from sane.metrics import per_class_summary, summarize_ious
 from sane.scene import SCORED_CLASSES
 from sane.tracking import METHODS, Observation, TrackingParams, track_next_frame
 

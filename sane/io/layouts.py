@@ -203,7 +203,7 @@ def _raw_timestamps(path: Path) -> dict[int, float]:
         whole, _, frac = clock.partition(".")
         try:
             t = _dt.datetime.strptime(f"{day} {whole}", "%Y-%m-%d %H:%M:%S")
-            secs = t.replace(tzinfo=_dt.timezone.utc).timestamp() + float(f"0.{frac or 0}")
+            secs = t.replace(tzinfo=_dt.UTC).timestamp() + float(f"0.{frac or 0}")
         except ValueError:
             raise InputError(f"line {lineno}: not a timestamp: {line[:40]!r}", path) from None
         stamps.append(secs)

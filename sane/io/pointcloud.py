@@ -100,7 +100,7 @@ def _read_npy(path, drop_nonfinite: bool) -> np.ndarray:
             else:
                 shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
             offset = fh.tell()
-    except Exception as exc:  # numpy raises ValueError, EOFError, SyntaxError... on bad headers
+    except Exception as exc:  # noqa: BLE001 - numpy raises ValueError, EOFError, SyntaxError... on bad headers
         raise InputError(f"not a readable .npy file: {exc}", path) from None
     if dtype.hasobject:
         raise InputError(".npy file holds Python objects (refused)", path)
@@ -110,7 +110,7 @@ def _read_npy(path, drop_nonfinite: bool) -> np.ndarray:
     try:
         arr = np.load(path, allow_pickle=False, mmap_mode="r")
         arr = np.array(arr)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - a corrupt file fails in numpy's parser or mmap with many types
         raise InputError(f"not a readable .npy file: {exc}", path) from None
     if arr.dtype.names:
         names = {n.lower(): n for n in arr.dtype.names}

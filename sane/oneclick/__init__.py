@@ -5,8 +5,26 @@
 ``estimate_height`` serve the UI's "re-fit" and "estimate height" on a box the user moved.
 """
 
-from sane.oneclick.click import NO_OBJECT, OneClickResult, one_click  # noqa: F401
-from sane.oneclick.context import FrameContext, RangeImage, build_context  # noqa: F401
-from sane.oneclick.fit import estimate_height, fit_box_to_points, guess_class  # noqa: F401
-from sane.oneclick.lshape import RectFit, fit_rectangle  # noqa: F401
-from sane.oneclick.params import SIZE_PRIORS, OneClickParams, SizePrior  # noqa: F401
+from sane.oneclick.click import NO_OBJECT, OneClickResult, one_click
+from sane.oneclick.context import FrameContext, RangeImage, build_context
+from sane.oneclick.fit import guess_class
+from sane.oneclick.lshape import RectFit, fit_rectangle
+from sane.oneclick.params import SIZE_PRIORS, OneClickParams, SizePrior
+from sane.oneclick.refit import estimate_height, fit_box_to_points
+
+__all__ = [
+    "NO_OBJECT",
+    "SIZE_PRIORS",
+    "FrameContext",
+    "OneClickParams",
+    "OneClickResult",
+    "RangeImage",
+    "RectFit",
+    "SizePrior",
+    "build_context",
+    "estimate_height",
+    "fit_box_to_points",
+    "fit_rectangle",
+    "guess_class",
+    "one_click",
+]

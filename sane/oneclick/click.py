@@ -136,11 +136,11 @@ def _shape(ctx: FrameContext, voxels: np.ndarray, prm: OneClickParams):
     if body.shape[0] < 3:
         body = c
     # a size check only: the smallest rectangle, on a few evenly spread points, on a coarse grid
-    rect = fit_rectangle(thin_bev(body, SHAPE_POINTS)[:, :2], "area", 5.0)
+    rect = fit_rectangle(thin_bev(body, SHAPE_POINTS, prm.fit_thin_cell)[:, :2], "area", 5.0)
     rect = rectangle_at(body[:, :2], rect.theta)
     top = float(hag.max())
     span = top_band_span(c, hag, rect.axes[int(np.argmax(rect.extent))])
-    return rect, top, guess_class(rect.extent, top, span)
+    return rect, top, guess_class(rect.extent, top, span, prm)
 
 
 def _too_big(extent, prior) -> bool:

@@ -33,7 +33,7 @@ class RangeImage:
 
     @staticmethod
     def build(xyz: np.ndarray, az_deg: float = 0.25, el_deg: float = 0.5,
-              el_range_deg=(-30.0, 10.0)) -> "RangeImage":
+              el_range_deg=(-30.0, 10.0)) -> RangeImage:
         az_res, el_res = np.deg2rad(az_deg), np.deg2rad(el_deg)
         el_min, el_max = np.deg2rad(el_range_deg[0]), np.deg2rad(el_range_deg[1])
         n_az = int(np.ceil(2 * np.pi / az_res))

@@ -1,4 +1,5 @@
-"""One-click settings (one small dataclass the platform exposes to users) and class size priors.
+"""One-click settings and class size priors, in one place so every tuning value of the tool is
+documented, recorded and overridable (the platform exposes ``OneClickParams`` to users).
 
 Every default is a physical quantity, not a value fitted to a frame: the growing radius follows
 the scanner's beam spacing, the extents follow the largest road users, the priors are typical
@@ -7,7 +8,7 @@ KITTI object sizes.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 from sane.errors import InputError
 
@@ -92,14 +93,86 @@ class OneClickParams:
     min_height_above_ground: float = 0.3
     """Points lower than this (m) above the ground are left out of the footprint fit: wheels,
     kerbs and ground spill blur the outline."""
+    fit_thin_cell: float = 0.05
+    """The finest bird's-eye grid cell (m) the heading search thins points on (see
+    ``fit_max_points``); the cell doubles until few enough points remain."""
+    outline_band: float = 0.6
+    """Share of the object's height below which its outline is taken (its side panels, below the
+    windows and the mirrors)."""
+    outline_az_deg: float = 0.4
+    """Azimuth bin (deg) of the outline, a few of the scanner's columns: the first return of each
+    bin is an outline point."""
+    outline_min_points: int = 15
+    """With fewer outline points the heading comes from all points (a sparse far car)."""
+    outline_criterion: str = "variance"
+    """L-shape criterion of the outline's heading (as ``criterion``): thin edges, since the
+    outline is one scan surface, not a cloud."""
+    mirror_band: float = 0.6
+    """Share of a vehicle's height below which its footprint is taken: side mirrors stick out
+    0.15-0.25 m at about two thirds of a car's height and reference boxes leave them out."""
+    mirror_min_points: int = 20
+    """Points the band below the mirrors needs to set the footprint."""
+    mirror_keep: float = 0.7
+    """... and the share of each axis's full extent it must show (else that axis keeps the bounds
+    of every point: a sparse far car whose low rings were missed)."""
+    top_gap: float = 0.3
+    """An empty height band this tall (m) separates the body from what is above it (a branch or a
+    sign the cluster touched must not set the object's top, nor its class)."""
+    top_gap_per_metre: float = 0.0105
+    """... wider far away: the band is max(top_gap, top_gap_per_metre * range), since scan lines
+    lie 0.007 m per metre of range apart."""
+    person_top_span: float = 0.7
+    """A cluster whose top quarter (head, shoulders) is narrower than this (m) may be a person
+    (``guess_class``)."""
+    vehicle_class_bias: dict[str, float] = field(default_factory=lambda: {"Car": 0.0, "Van": 1.0, "Truck": 2.0})
+    """Cost added per vehicle class when the fit picks which vehicle an unknown one is: a small
+    preference for the common vehicle when two explain the points equally well."""
+
+    # --- growing a box where the scanner could not see (line of sight) ------------------------------
+    sight_step: float = 0.2
+    """Metres between line-of-sight samples when a box grows toward its class size."""
+    sight_lateral: tuple[float, ...] = (0.2, 0.5, 0.8)
+    """Where across the side (shares of its width) the line-of-sight test looks."""
+    sight_heights: tuple[float, ...] = (0.5, 0.8)
+    """Metres above the ground where the line-of-sight test looks (at most 0.6 of the object's
+    height): the lower body of a car, a person's legs; beams that pass there hit the road behind,
+    not the sky. Space counts as seen through only when it is at every height."""
+    dark_range: float = 60.0
+    """Metres: a beam that would meet the road closer than this returns something unless a dark
+    surface swallowed it, so a missing return there may be the object; farther, a missing return
+    is no evidence, and the box does not grow on it."""
+    face_tol: float = 0.2
+    """Points this close (m) to a rectangle side lie on that side."""
+    face_min_points: int = 5
+    """A side needs this many points to count as seen ..."""
+    face_cover: float = 0.7
+    """... spread over this share of the rectangle's extent along it."""
+    face_probe: float = 0.15
+    """Metres outside a seen side where its continuation is probed: a seen side ends where it
+    ends."""
+    face_max_height: float = 0.6
+    """Share of the object's height below which its side panels lie: a side is seen by its panels,
+    below the windows; roof and bonnet reach every side."""
+    face_min_share: float = 0.9
+    """A seen side ends the object only when it is at least this share of the class's smallest
+    member: a shorter one may be a fragment, or a side seen at a grazing angle."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("grow", "dbscan"):
             raise InputError(f"mode must be 'grow' or 'dbscan', got {self.mode!r}")
-        if not self.criterion or any(c not in ("closeness", "variance", "area")
-                                     for c in self.criterion.split("+")):
-            raise InputError("criterion must be closeness, variance, area or a sum of them "
-                             f"joined by '+', got {self.criterion!r}")
+        for name in ("criterion", "outline_criterion"):
+            value = getattr(self, name)
+            if not value or any(c not in ("closeness", "variance", "area") for c in value.split("+")):
+                raise InputError(f"{name} must be closeness, variance, area or a sum of them "
+                                 f"joined by '+', got {value!r}")
+        # settings read back from JSON hold lists: as tuples they compare equal to the defaults
+        try:
+            self.sight_lateral = tuple(float(v) for v in self.sight_lateral)
+            self.sight_heights = tuple(float(v) for v in self.sight_heights)
+            self.vehicle_class_bias = {str(k): float(v) for k, v in dict(self.vehicle_class_bias).items()}
+        except (TypeError, ValueError):
+            raise InputError("sight_lateral and sight_heights must be lists of numbers, "
+                             "vehicle_class_bias a mapping of class names to numbers") from None
         for name in ("radius", "max_extent", "seed_radius", "voxel", "dbscan_eps", "angle_step_deg",
                      "grow_z_scale", "split_factor"):
             if not getattr(self, name) > 0:
@@ -111,7 +184,7 @@ class OneClickParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "OneClickParams":
+    def from_dict(cls, data: dict | None) -> OneClickParams:
         """Build from user settings; unknown keys are refused, so a typo is not silently ignored."""
         data = dict(data or {})
         known = {f.name for f in fields(cls)}
@@ -151,3 +224,7 @@ SIZE_PRIORS: dict[str, SizePrior] = {
     "Pedestrian": SizePrior(0.84, 0.66, 1.76, 1.3, 1.1, 0.84, 0.66, 0.25, 0.2, 0.1),
     "Cyclist": SizePrior(1.76, 0.60, 1.74, 2.3, 1.1, 1.6, 0.6, 0.15, 0.2, 0.1),
 }
+
+# Classes whose outline is no rectangle (a bicycle seen from the side is a thin line with a rider
+# on it): their heading is the points' principal axis, not an L-shape fit.
+PRINCIPAL_AXIS_CLASSES = ("Cyclist",)

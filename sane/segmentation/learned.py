@@ -88,7 +88,8 @@ class LearnedSegmenter:
             class_ids[finite] = cid
             confidence[finite] = conf.astype(np.float32)
         info = {"segmenter": self.name, "version": self.version, "model": self.path,
-                "fg_threshold": self.fg_threshold, "class_threshold": self.class_threshold, "ms": (time.perf_counter() - t0) * 1000.0}
+                "fg_threshold": self.fg_threshold, "class_threshold": self.class_threshold,
+                "ms": (time.perf_counter() - t0) * 1000.0}
         return SegmentationResult(class_ids, confidence, None, info)
 
 

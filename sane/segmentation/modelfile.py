@@ -58,7 +58,7 @@ def load_model(path) -> tuple[RangeUNet, dict]:
         raise ModelError(f"{path}: segmenter model file not found")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a corrupt or foreign file
+    except Exception as exc:  # noqa: BLE001 - torch raises many types for a corrupt or foreign file
         raise ModelError(f"{path}: not a readable segmenter model file ({type(exc).__name__})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ModelError(f"{path}: not a SAnE segmenter model file")

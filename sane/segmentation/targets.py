@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from sane.boxes import points_in_boxes
-from sane.segmentation.features import local_ground
 from sane.segmentation.base import BACKGROUND, class_id_for
+from sane.segmentation.features import local_ground
 
 IGNORE = -1
 GROUND_CLEARANCE = 0.15  # metres above the local ground estimate below which a point is ground

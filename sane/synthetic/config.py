@@ -56,11 +56,11 @@ class SyntheticConfig:
     min_label_points: int = 1  # an object is labelled in a frame when this many of its returns
     #                            lie inside its box
 
-    def replace(self, **changes) -> "SyntheticConfig":
+    def replace(self, **changes) -> SyntheticConfig:
         """A copy with some fields changed (unknown names raise InputError)."""
         return make_config(self, **changes)
 
-    def validate(self) -> "SyntheticConfig":
+    def validate(self) -> SyntheticConfig:
         """Raise InputError on values that cannot describe a sequence; return self."""
 
         def bad(name, rule):

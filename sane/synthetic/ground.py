@@ -33,7 +33,7 @@ class Heightfield:
 
     @staticmethod
     def random(rng: np.random.Generator, slope: float, bumps: float, z0: float,
-               n_waves: int = 4) -> "Heightfield":
+               n_waves: int = 4) -> Heightfield:
         """A random field with grade ``slope``, bumps within +-``bumps`` and f(0, 0) = z0."""
         direction = rng.uniform(-np.pi, np.pi)
         sx, sy = slope * np.cos(direction), slope * np.sin(direction)
@@ -47,7 +47,7 @@ class Heightfield:
         return Heightfield(z0 - at_origin, sx, sy, amp, k * np.cos(theta), k * np.sin(theta), phase)
 
     @staticmethod
-    def flat(z0: float) -> "Heightfield":
+    def flat(z0: float) -> Heightfield:
         e = np.zeros(0)
         return Heightfield(z0, 0.0, 0.0, e, e, e, e)
 

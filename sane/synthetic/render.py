@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sane.boxes import transform_boxes, points_in_box
+from sane.boxes import points_in_box, transform_boxes
 from sane.scene import Labels
 from sane.synthetic.shapes import BOX, INTERSECT
 from sane.synthetic.world import World

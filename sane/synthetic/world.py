@@ -139,12 +139,14 @@ def rects_overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         c, s = np.cos(r[..., 4]), np.sin(r[..., 4])
         axes += [(c, s), (-s, c)]
     sep = np.zeros(np.broadcast_shapes(a.shape[:-1], b.shape[:-1]), dtype=bool)
+
+    def radius(r, lx, ly):
+        c, s = np.cos(r[..., 4]), np.sin(r[..., 4])
+        return (r[..., 2] / 2 * np.abs(c * lx + s * ly)
+                + r[..., 3] / 2 * np.abs(-s * lx + c * ly))
+
     for lx, ly in axes:
-        def radius(r):
-            c, s = np.cos(r[..., 4]), np.sin(r[..., 4])
-            return (r[..., 2] / 2 * np.abs(c * lx + s * ly)
-                    + r[..., 3] / 2 * np.abs(-s * lx + c * ly))
-        sep |= np.abs(t[..., 0] * lx + t[..., 1] * ly) > radius(a) + radius(b)
+        sep |= np.abs(t[..., 0] * lx + t[..., 1] * ly) > radius(a, lx, ly) + radius(b, lx, ly)
     return ~sep
 
 

@@ -111,8 +111,9 @@ def track_next_frame(
     world_from_lidar (4x4) or None (the motion model then runs in the sensor frame).
     method: "copy" (boxes unchanged), "motion" (motion model alone) or "guided" (motion model,
     greedy search, backtracking, refinement, blend; see the module docstring).
-    locked: (M,) bool mask or indices of boxes already final in the next frame (returned unchanged, block the others). obstacles: (L, 7) more final
-    boxes of the next frame that block but are not returned. prev_std: position std of
+    locked: (M,) bool mask or indices of boxes already final in the next frame (returned
+    unchanged, block the others). obstacles: (L, 7) more final boxes of the next frame that block
+    but are not returned. prev_std: position std of
     prev_boxes when they are unconfirmed proposals (``TrackingParams.proposal_std``); None for
     annotated boxes.
     """

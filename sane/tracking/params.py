@@ -109,7 +109,7 @@ class TrackingParams:
                 raise InputError(f"tracking params: {name} must be > 0, got {getattr(self, name)}")
         self.yaw_offsets = tuple(float(y) for y in self.yaw_offsets)
 
-    def replace(self, **changes) -> "TrackingParams":
+    def replace(self, **changes) -> TrackingParams:
         """A copy with some fields changed."""
         from dataclasses import replace
 

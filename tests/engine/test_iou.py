@@ -307,14 +307,14 @@ def test_grid_prune_finds_the_dense_candidates(monkeypatch):
         a[:50, :2] = np.round(a[:50, :2])  # centres on cell-ish boundaries
         b[:50, :2] = np.round(b[:50, :2])
 
-        def pairs():
+        def pairs(a, b):
             return {(int(i), int(j)) for ii, jj in iou_mod._candidate_blocks(a, b)
                     for i, j in zip(ii, jj)}
 
         monkeypatch.setattr(iou_mod, "_DENSE_PAIRS", 0)
-        grid = pairs()
+        grid = pairs(a, b)
         monkeypatch.setattr(iou_mod, "_DENSE_PAIRS", 10**12)
-        dense = pairs()
+        dense = pairs(a, b)
         assert grid == dense
 
 

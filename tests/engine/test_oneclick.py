@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from sane.metrics import scored_objects, simulated_click
 from sane.errors import InputError
 from sane.ground import GroundModel
 from sane.iou import bev_iou
+from sane.metrics import scored_objects, simulated_click
 from sane.oneclick import (
     NO_OBJECT,
     OneClickParams,
@@ -59,7 +59,7 @@ def test_click_on_an_isolated_car(box):
     assert res.box.dtype == np.float64 and res.box.shape == (7,)
     assert -np.pi <= res.box[6] < np.pi
     # the cluster indexes the frame's points and lies on the car
-    from sane.boxes import points_in_box, enlarge_boxes
+    from sane.boxes import enlarge_boxes, points_in_box
 
     inside = points_in_box(frame.points[res.indices, :3], enlarge_boxes(ref[None], 0.2)[0])
     assert res.indices.size > 50 and inside.mean() > 0.98
@@ -385,7 +385,7 @@ def test_a_cars_own_faces_are_never_a_far_sheet(lone_car_context, lone_car):
 
     ctx = lone_car_context
     ref = lone_car.labels.boxes[0]
-    inside = np.flatnonzero(np.all(np.abs((ctx.fg_xyz[:, :2] - ref[:2])) <= 2.5, axis=1))
+    inside = np.flatnonzero(np.all(np.abs(ctx.fg_xyz[:, :2] - ref[:2]) <= 2.5, axis=1))
     xyz = ctx.fg_xyz[inside]
     assert far_sheet(xyz, ctx.ground.height_above(xyz)) is None
     assert np.array_equal(drop_far_sheet(ctx, inside), inside)
