@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sane.boxes import points_in_boxes, to_box_frame
+from sane.boxes import points_in_box, points_in_boxes, to_box_frame
 from sane.scene import SCORED_CLASSES, VEHICLE_CLASSES
 
 CLICK_MIN_HEIGHT_ABOVE_BOTTOM = 0.3  # metres: the simulated click ignores the lowest 30 cm
@@ -39,8 +39,6 @@ def simulated_click(points: np.ndarray, box: np.ndarray, inside_mask: np.ndarray
     Returns the (3,) click position, or None when no point qualifies.
     """
     if inside_mask is None:
-        from sane.boxes import points_in_box
-
         inside_mask = points_in_box(points[:, :3], box)
     idx = np.flatnonzero(inside_mask)
     if idx.size == 0:

@@ -24,6 +24,10 @@ from scipy.spatial import cKDTree
 
 from sane.boxes import transform_boxes, wrap_yaw
 from sane.iou import bev_iou_matrix
+from sane.oneclick import SIZE_PRIORS, build_context, one_click
+from sane.segmentation import BACKGROUND, get_segmenter
+from sane.segmentation import default_segmenter_name as best_segmenter_name
+from sane.segmentation.base import segmenter_version
 from sane.tracking.motion import MotionModel
 
 PROPOSER_VERSION = "3"
@@ -42,8 +46,6 @@ NO_SCORER = "none"
 
 def plausible(box: np.ndarray, class_name: str | None, observed_extent=None) -> bool:
     """Whether a fitted box could be an object of its class: walls, hedges and kerbs are not."""
-    from sane.oneclick import SIZE_PRIORS
-
     prior = SIZE_PRIORS.get(class_name or "")
     if prior is None:
         return False
@@ -71,9 +73,7 @@ class FrameProposals:
 
 def default_segmenter_name() -> str:
     """The segmenter that measured best for one-click (see README, segmentation benchmark)."""
-    from sane.segmentation import default_segmenter_name as best
-
-    return best()
+    return best_segmenter_name()
 
 
 @lru_cache(maxsize=4)
@@ -81,15 +81,10 @@ def get_scorer(name: str = DEFAULT_SCORER):
     """The learned segmenter that scores proposals (built once per process), or None for "none"."""
     if name == NO_SCORER:
         return None
-    from sane.segmentation import get_segmenter
-
     return get_segmenter(name)
 
 
 def proposer_version(scorer_name: str = DEFAULT_SCORER) -> str:
-    from sane.segmentation import get_segmenter
-    from sane.segmentation.base import segmenter_version
-
     seg = get_segmenter(default_segmenter_name())
     version = f"{seg.name}-{seg.version}+proposals-{PROPOSER_VERSION}"
     return version if scorer_name == NO_SCORER else f"{version}+{segmenter_version(scorer_name)}"
@@ -97,8 +92,6 @@ def proposer_version(scorer_name: str = DEFAULT_SCORER) -> str:
 
 def objectness(scorer_result, indices: np.ndarray) -> float:
     """Share of a proposal's points the scorer calls an object (any foreground class)."""
-    from sane.segmentation import BACKGROUND
-
     return float(np.mean(scorer_result.class_ids[indices] != BACKGROUND)) if len(indices) else 0.0
 
 
@@ -124,9 +117,6 @@ def propose_frame(points: np.ndarray, segmenter=None, params=None, scorer=None) 
     ``scorer``: a segmenter whose foreground scores each proposal (``objectness``); None keeps the
     geometric segmenter's mean confidence as the score.
     """
-    from sane.oneclick import build_context, one_click
-    from sane.segmentation import get_segmenter
-
     seg = segmenter or get_segmenter(default_segmenter_name())
     ctx = build_context(points, seg, params)
     scored = scorer.segment(points) if scorer is not None else None

@@ -11,6 +11,8 @@ import importlib
 import json
 import sys
 
+from sane.errors import SaneError
+
 BENCHMARKS = {
     "iou": "sane.bench.iou",
     "oneclick": "sane.bench.oneclick",
@@ -38,8 +40,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.name not in modules:
         parser.error(f"benchmark {args.name!r} is not built yet")
-    from sane.errors import SaneError
-
     try:
         result = modules[args.name].run(args)
     except SaneError as exc:

@@ -74,7 +74,7 @@ def _best_of(fn, repeats: int):
 
 
 def _shapely_brute(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    import shapely
+    import shapely  # shapely is a dev dependency (the IoU benchmark's reference)
 
     pa, pb = shapely.polygons(bev_corners(a)), shapely.polygons(bev_corners(b))
     inter = shapely.area(shapely.intersection(pa[:, None], pb[None, :]))
@@ -85,7 +85,7 @@ def _shapely_brute(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _shapely_strtree(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    import shapely
+    import shapely  # shapely is a dev dependency (the IoU benchmark's reference)
 
     pa, pb = shapely.polygons(bev_corners(a)), shapely.polygons(bev_corners(b))
     i, j = shapely.STRtree(pb).query(pa)  # envelope candidates: (A index, B index)
@@ -99,7 +99,7 @@ def _shapely_strtree(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def run(args) -> dict:
-    import shapely
+    import shapely  # shapely is a dev dependency (the IoU benchmark's reference)
 
     rng = np.random.default_rng(args.seed)
     n = int(args.pairs_side)

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from sane.io import load_dataset
 from sane.iou import bev_iou
 from sane.metrics import (
     per_class_summary,
@@ -22,6 +23,7 @@ from sane.metrics import (
     summarize_ious,
 )
 from sane.oneclick import OneClickParams, build_context, one_click
+from sane.segmentation.base import get_segmenter
 
 DBSCAN_EPS = 0.45
 DBSCAN_MIN_SAMPLES = 30
@@ -29,7 +31,7 @@ DBSCAN_MIN_SAMPLES = 30
 
 def dbscan_frame_seconds(xy: np.ndarray) -> float:
     """Wall time of scikit-learn DBSCAN over a frame's bird's-eye foreground (one thread)."""
-    from sklearn.cluster import DBSCAN
+    from sklearn.cluster import DBSCAN  # sklearn is a dev dependency, needed by this benchmark only
 
     t0 = time.perf_counter()
     DBSCAN(eps=DBSCAN_EPS, min_samples=DBSCAN_MIN_SAMPLES, n_jobs=1).fit(xy)
@@ -47,8 +49,6 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
     ``details`` also ``clicks``, one record per scored object.
     """
     if segmenter is None or isinstance(segmenter, str):
-        from sane.segmentation.base import get_segmenter
-
         seg = get_segmenter(segmenter or "geometric")
     else:
         seg = segmenter
@@ -127,8 +127,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> dict:
-    from sane.io import load_dataset
-
     scenes = load_dataset(args.data)
     out = evaluate_oneclick(scenes, args.segmenter, OneClickParams(mode=args.mode),
                             args.min_points, dbscan=not args.no_dbscan)

@@ -22,12 +22,14 @@ import time
 
 import numpy as np
 
+from sane.io import load_dataset
 from sane.iou import bev_iou_matrix
 from sane.metrics import scored_objects
 from sane.proposals import MIN_SHOWN_SCORE, NO_SCORER, objectness, propose_frame
+from sane.segmentation import get_segmenter
 from sane.segmentation.targets import in_image_regions
 
-SHOWN_MIN_POINTS = 40  # the annotation tool's rule (static/annotate/app.js PROPOSAL_MIN_POINTS)
+SHOWN_MIN_POINTS = 40  # the annotation tool's rule (static/annotate/proposals.js PROPOSAL_MIN_POINTS)
 SWEEP = (0.05, 0.1, 0.2, 0.3, 0.5)  # other thresholds reported, to pick one on a held-out folder
 
 
@@ -139,9 +141,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> dict:
-    from sane.io import load_dataset
-    from sane.segmentation import get_segmenter
-
     scenes = load_dataset(args.data)
     models = {"ce": args.model_ce, "denoise": args.model_denoise}
     scorers = {}

@@ -20,6 +20,8 @@ import time
 
 import numpy as np
 
+from sane.bench.oneclick import evaluate_oneclick
+from sane.io import load_dataset
 from sane.segmentation.base import BACKGROUND, CLASS_NAMES, get_segmenter
 from sane.segmentation.targets import IGNORE, point_targets
 
@@ -83,8 +85,6 @@ def add_arguments(parser) -> None:
 
 def evaluate_segmenters(scenes, segmenters: dict, min_points: int = 20) -> dict:
     """The benchmark's result for already built segmenters {name: Segmenter}."""
-    from sane.bench.oneclick import evaluate_oneclick
-
     frames = [f for s in scenes for f in s.frames]
     targets = []
     for f in frames:
@@ -138,8 +138,6 @@ def evaluate_segmenters(scenes, segmenters: dict, min_points: int = 20) -> dict:
 
 
 def run(args) -> dict:
-    from sane.io import load_dataset
-
     scenes = load_dataset(args.data)
     models = {"ce": args.model_ce, "denoise": args.model_denoise}
     segmenters = {}

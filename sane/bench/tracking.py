@@ -29,6 +29,7 @@ import numpy as np
 
 from sane.boxes import points_in_boxes
 from sane.errors import InputError
+from sane.io import load_dataset
 from sane.iou import bev_iou_paired
 from sane.metrics import per_class_summary, summarize_ious
 from sane.scene import SCORED_CLASSES
@@ -128,8 +129,6 @@ def _run_chain(data: _SceneData, t: int, steps: int, method: str, params, timing
 
 
 def run(args) -> dict:
-    from sane.io import load_dataset
-
     steps = int(args.steps)
     if steps < 1:
         raise InputError(f"--steps must be >= 1, got {steps}")

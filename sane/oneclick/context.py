@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 from sane.errors import InputError
 from sane.ground import GroundModel, estimate_ground
 from sane.oneclick.params import OneClickParams
-from sane.segmentation.base import SegmentationResult
+from sane.segmentation.base import SegmentationResult, get_segmenter
 
 FREE, HIDDEN, UNKNOWN = 0, 1, 2
 
@@ -118,8 +118,6 @@ class FrameContext:
 
 def _resolve_segmenter(segmenter):
     if segmenter is None or isinstance(segmenter, str):
-        from sane.segmentation.base import get_segmenter
-
         return get_segmenter(segmenter or "geometric")
     return segmenter
 

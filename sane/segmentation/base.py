@@ -7,6 +7,7 @@ baseline are swapped by name.
 from __future__ import annotations
 
 import hashlib
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sane.errors import InputError, ModelError
 from sane.scene import CYCLIST_CLASSES, PEDESTRIAN_CLASSES, VEHICLE_CLASSES
 
 BACKGROUND, VEHICLE, PEDESTRIAN, CYCLIST = 0, 1, 2, 3
@@ -64,15 +66,11 @@ def get_segmenter(name: str, **kwargs) -> Segmenter:
     """Build a segmenter by name; the learned ones import torch only here, on demand."""
     if name not in _REGISTRY:
         # modules register themselves on import; import lazily so torch loads only when asked
-        import importlib
-
         module = {"geometric": "sane.segmentation.geometric", "ce": "sane.segmentation.learned",
                   "denoise": "sane.segmentation.learned"}.get(name)
         if module:
             importlib.import_module(module)
     if name not in _REGISTRY:
-        from sane.errors import InputError
-
         raise InputError(f"unknown segmenter {name!r}; known: {sorted(_REGISTRY) or ['geometric', 'ce', 'denoise']}")
     return _REGISTRY[name](**kwargs)
 
@@ -104,7 +102,5 @@ def segmenter_version(name: str) -> str:
     try:
         digest = hashlib.sha1(path.read_bytes()).hexdigest()[:12]
     except OSError as exc:
-        from sane.errors import ModelError
-
         raise ModelError(f"cannot read the {name} model file {path}: {exc}") from exc
     return f"{name}-{digest}"

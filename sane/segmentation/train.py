@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import shlex
 import sys
@@ -25,6 +26,7 @@ import torch
 from tqdm import tqdm
 
 from sane.errors import InputError, SaneError
+from sane.io import load_dataset
 from sane.segmentation.dataset import (
     CROP_COLS,
     DEFAULT_COLS,
@@ -34,15 +36,14 @@ from sane.segmentation.dataset import (
     make_sample,
     training_batch,
 )
-from sane.segmentation.modelfile import save_model
+from sane.segmentation.modelfile import load_model, save_model
 from sane.segmentation.network import RangeUNet
 from sane.segmentation.weights import DEFAULT_PARAMS
+from sane.synthetic import SyntheticConfig, make_scene
 
 
 def real_samples(dirs, loss: str, params: dict) -> list[Sample]:
     """Samples of every frame with points, labels and a calibration in the given folders."""
-    from sane.io import load_dataset
-
     out = []
     for d in dirs:
         for scene in load_dataset(d):
@@ -63,8 +64,6 @@ def synthetic_samples(n: int, seed: int, loss: str, params: dict, progress: bool
     """``n`` independent synthetic frames (one scene each, seeds derived from ``seed``)."""
     if n <= 0:
         return []
-    from sane.synthetic import SyntheticConfig, make_scene
-
     out = []
     for i in tqdm(range(n), desc="synthetic scenes", disable=not progress, leave=False):
         extra = CROWDED if i % 2 else {}
@@ -223,10 +222,6 @@ def main(argv: list[str] | None = None) -> int:
     save_model(args.out, net, cols=DEFAULT_COLS, loss=args.loss, params=params if args.loss == "denoise" else {},
                meta=meta, fg_threshold=args.fg_threshold, class_threshold=args.class_threshold)
     if args.sidecar:
-        import json
-
-        from sane.segmentation.modelfile import load_model
-
         _, header = load_model(args.out)
         with open(os.path.splitext(args.out)[0] + ".json", "w", encoding="utf-8") as fh:
             json.dump(header, fh, indent=1, sort_keys=True)

@@ -8,7 +8,9 @@ per frame or per object.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+from sane.errors import InputError
 
 
 @dataclass
@@ -92,8 +94,6 @@ class TrackingParams:
     final centre is the Kalman blend of prediction and search (0 disables the blend)."""
 
     def __post_init__(self):
-        from sane.errors import InputError
-
         positive = ("dt", "stride", "refine_stride", "backtrack_step", "padding_sigmas")
         for name in positive:
             if not float(getattr(self, name)) > 0:
@@ -111,6 +111,4 @@ class TrackingParams:
 
     def replace(self, **changes) -> TrackingParams:
         """A copy with some fields changed."""
-        from dataclasses import replace
-
         return replace(self, **changes)
