@@ -9,6 +9,8 @@ from django.urls import path, reverse
 from django.utils.html import format_html
 
 from sane.errors import InputError
+from sane.io import load_dataset
+from sane.synthetic import SyntheticConfig, make_scene
 from tasks.actions.importing import LABEL_MODES, import_scenes
 from tasks.actions.tasks import create_tasks_for_scene
 from tasks.jobs import start_precompute
@@ -60,15 +62,11 @@ class ProjectAdmin(admin.ModelAdmin):
         form = ImportForm(request.POST or None)
         error = ""
         if request.method == "POST" and form.is_valid():
-            from sane.io import load_dataset
-
             scenes = []
             try:
                 if form.cleaned_data["path"]:
                     scenes.extend(load_dataset(form.cleaned_data["path"]))
                 if form.cleaned_data["synthetic"]:
-                    from sane.synthetic import SyntheticConfig, make_scene
-
                     n_frames = form.cleaned_data["synthetic_frames"] or 10
                     scenes.extend(make_scene(SyntheticConfig(seed=i, n_frames=n_frames))
                                   for i in range(form.cleaned_data["synthetic"]))
@@ -180,4 +178,4 @@ class AnnotationEventAdmin(ReadOnlyAdmin):
     list_filter = ("kind",)
 
 
-from tasks import admin_qa  # noqa: E402,F401  (QA reports, consensus boxes, label export)
+from tasks import admin_qa  # noqa: E402,F401  (registers the QA reports, consensus boxes, label export)

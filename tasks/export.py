@@ -28,6 +28,7 @@ import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
+from django.core.files.storage import default_storage
 
 from sane.boxes import transform_boxes
 from sane.errors import InputError
@@ -239,8 +240,6 @@ def export_project(project: Project, fmt: str, out_dir, scenes=None, link_points
         _write_index(out_dir, "frames.csv", ["file", "scene", "scene_id", "frame_index", "frame_id", "boxes"], rows,
                      summary)
     else:
-        from django.core.files.storage import default_storage
-
         slugs: dict[str, int] = {}
         for sl in exported:
             slug = _slug(sl.scene.name)

@@ -11,10 +11,12 @@ import gzip
 import time
 
 import numpy as np
+from django.conf import settings
 from django.core.exceptions import ImproperlyConfigured
 from django.db import IntegrityError, transaction
 from django.db.models import F
 
+from sane import proposals
 from tasks.actions.frames import load_frame_points, save_file
 from tasks.models import Frame, PrecomputeRun, Proposal, Scene
 
@@ -24,19 +26,11 @@ TRACKS_STEP = "tracks"
 
 def scorer_name() -> str:
     """The segmenter that scores proposals (settings.SANE_PROPOSAL_SCORER, else the engine's)."""
-    from django.conf import settings
-
-    from sane import proposals
-
     return getattr(settings, "SANE_PROPOSAL_SCORER", "") or proposals.DEFAULT_SCORER
 
 
 def min_shown_score() -> float:
     """The score below which the tool hides a proposal; 0 when nothing learned scored them."""
-    from django.conf import settings
-
-    from sane import proposals
-
     if scorer_name() == proposals.NO_SCORER:
         return 0.0
     raw = getattr(settings, "SANE_PROPOSAL_MIN_SCORE", "")
@@ -48,8 +42,6 @@ def min_shown_score() -> float:
 
 def model_version() -> str:
     """Names the engine pieces that produce proposals; a new version recomputes everything."""
-    from sane import proposals
-
     return proposals.proposer_version(scorer_name())
 
 
@@ -71,8 +63,6 @@ def precompute_frame(frame_id: int, version: str) -> dict:
     frame = Frame.objects.select_related("scene").get(pk=frame_id)
     if PrecomputeRun.objects.filter(frame=frame, step=FRAME_STEP, model_version=version).exists():
         return {"frame": frame_id, "skipped": True}
-    from sane import proposals
-
     started = time.perf_counter()
     points = load_frame_points(frame)
     result = proposals.propose_frame(points, scorer=proposals.get_scorer(scorer_name()))
@@ -105,8 +95,6 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
     scene = Scene.objects.get(pk=scene_id)
     if PrecomputeRun.objects.filter(scene=scene, frame=None, step=TRACKS_STEP, model_version=version).exists():
         return {"scene": scene_id, "skipped": True}
-    from sane import proposals
-
     started = time.perf_counter()
     frames = list(scene.frames.order_by("index"))
     rows_by_frame = []

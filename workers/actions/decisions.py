@@ -16,6 +16,7 @@ from django.db.models import F
 from django.utils import timezone
 
 from tasks.models import Assignment
+from workers.actions.publishing import backend_for, fee_backend
 from workers.backends.base import CrowdBackend
 from workers.errors import CrowdError, CrowdRequestError
 from workers.models import CrowdAssignment, Payment, worker_of
@@ -28,8 +29,6 @@ DECIDABLE = (Assignment.Status.SUBMITTED, Assignment.Status.APPROVED, Assignment
 def _backend(crowd: CrowdAssignment, backend: CrowdBackend | None) -> CrowdBackend:
     if backend is not None:
         return backend
-    from workers.actions.publishing import backend_for
-
     return backend_for(crowd.publication)
 
 
@@ -159,8 +158,6 @@ def send_bonus(assignment: Assignment, amount_cents: int, reason: str, label: st
         raise CrowdRequestError("a bonus must be positive")
     if not (reason or "").strip():
         raise CrowdRequestError("a bonus needs a reason the worker sees")
-    from workers.actions.publishing import fee_backend
-
     with transaction.atomic():
         crowd = _locked_crowd(assignment)
         current = Assignment.objects.get(pk=assignment.pk)

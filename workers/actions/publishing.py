@@ -27,7 +27,7 @@ OPEN_TASK_STATUSES = (AnnotationTask.Status.DRAFT, AnnotationTask.Status.PUBLISH
 def fee_backend(name: str, sandbox: bool) -> CrowdBackend:
     """A backend object good for fee estimates only (no client, no call)."""
     if name == "mturk":
-        from workers.backends.mturk import MTurkBackend
+        from workers.backends.mturk import MTurkBackend  # loads boto3: only when MTurk is used
 
         return MTurkBackend(None, sandbox=sandbox)
     return backends.get_backend(name)

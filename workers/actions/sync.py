@@ -15,6 +15,7 @@ from django.db.models import Q
 from django.utils import timezone
 
 from tasks.models import Assignment
+from workers.actions.publishing import backend_for
 from workers.backends.base import CrowdBackend, RemoteAssignment
 from workers.models import CrowdAssignment, Payment, Publication, Worker, worker_of
 
@@ -77,8 +78,6 @@ def _unknown(pub: Publication, remote: RemoteAssignment) -> CrowdAssignment:
 
 def sync_publication(pub: Publication, backend: CrowdBackend | None = None) -> dict:
     """Fetch the backend's assignments of one publication and record what changed."""
-    from workers.actions.publishing import backend_for
-
     summary = {"publication": pub.pk, "seen": 0, "created": 0, "decided_remotely": 0, "expired": 0}
     if pub.status not in (Publication.Status.PUBLISHED, Publication.Status.EXPIRED) or not pub.external_id:
         return summary

@@ -12,6 +12,7 @@ from django.utils import timezone
 
 from workers import conf
 from workers.backends.base import CrowdBackend, Published, PublishSpec, RemoteAssignment
+from workers.models import CrowdAssignment
 
 
 class BuiltinBackend(CrowdBackend):
@@ -22,8 +23,6 @@ class BuiltinBackend(CrowdBackend):
                          expires_at=timezone.now() + timedelta(seconds=spec.lifetime_s))
 
     def assignments(self, external_id: str) -> list[RemoteAssignment]:
-        from workers.models import CrowdAssignment
-
         rows = CrowdAssignment.objects.filter(publication__backend=self.name, publication__external_id=external_id) \
             .select_related("assignment__annotator__worker")
         status = {"approved": "Approved", "rejected": "Rejected"}

@@ -57,7 +57,7 @@ def _jsonable(value):
 
 def make_client(sandbox: bool | None = None):
     """A boto3 ``mturk`` client from the settings (endpoint, region, credentials); no call is made."""
-    import boto3
+    import boto3  # boto3 and botocore load only when an MTurk client is made
     from botocore.config import Config
 
     sandbox = conf.mturk_sandbox() if sandbox is None else sandbox
@@ -86,7 +86,7 @@ class MTurkBackend(CrowdBackend):
 
     # --- the one place that talks to the service -------------------------------------------------
     def _call(self, method: str, **params) -> dict:
-        from botocore.exceptions import (
+        from botocore.exceptions import (  # botocore loads only once MTurk is called
             BotoCoreError,
             ClientError,
             ConnectionClosedError,

@@ -6,6 +6,8 @@ from django.core.management.base import BaseCommand, CommandError
 from tqdm import tqdm
 
 from sane.errors import InputError
+from sane.io import load_dataset
+from sane.synthetic import SyntheticConfig, make_scene
 from tasks.actions.importing import LABEL_MODES, import_scenes
 from tasks.models import Project
 
@@ -26,8 +28,6 @@ class Command(BaseCommand):
     def handle(self, *args, paths, project, labels, synthetic, synthetic_frames, seed, **options):
         if not paths and not synthetic:
             raise CommandError("give at least one PATH or --synthetic N")
-        from sane.io import load_dataset
-
         scenes = []
         for path in paths:
             try:
@@ -35,8 +35,6 @@ class Command(BaseCommand):
             except InputError as exc:
                 raise CommandError(f"cannot read {path}: {exc}") from None
         if synthetic:
-            from sane.synthetic import SyntheticConfig, make_scene
-
             scenes.extend(make_scene(SyntheticConfig(seed=seed + i, n_frames=synthetic_frames))
                           for i in range(synthetic))
         project_row, _ = Project.objects.get_or_create(name=project)

@@ -6,6 +6,7 @@ from django.core.management.base import BaseCommand, CommandError
 
 from sane.io.files import atomic_write
 from tasks.models import Project
+from tasks.qa_jobs import qa_sweep
 from tasks.reports import FORMATS, TABLES, build_report, render
 
 
@@ -33,8 +34,6 @@ class Command(BaseCommand):
             if scene_row is None:
                 raise CommandError(f"project {project!r} has no scene named {scene!r}")
         if refresh:
-            from tasks.qa_jobs import qa_sweep
-
             done = qa_sweep(project_row.pk)
             self.stderr.write(f"QA: {done['reports']} new report(s), {done['unchanged']} unchanged")
         text = render(build_report(project_row, scene_row), format, table)
