@@ -17,10 +17,15 @@ def shared_data_dir() -> Path:
     return Path(env) if env else ROOT.parent / "shared" / "data"
 
 
+def has_real_data() -> bool:
+    """Whether the real data folder is there (``data_dir`` skips, or under CI fails, without it)."""
+    return (shared_data_dir() / "kitti").is_dir()
+
+
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
     path = shared_data_dir()
-    if not (path / "kitti").is_dir():
+    if not has_real_data():
         msg = f"real data folder not found at {path} (set SANE_DATA_DIR)"
         if IN_CI:
             pytest.fail(msg + " -- required under CI=true")

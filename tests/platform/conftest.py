@@ -1,6 +1,7 @@
-"""Real services for platform tests: Redis and a real Celery worker process.
+"""What platform tests run on: their scenes (real KITTI or synthetic), Redis and a real Celery worker process.
 
-Outside CI a missing service skips its tests; under CI=true it fails them.
+Outside CI a missing service skips its tests; under CI=true it fails them. Missing real data skips
+nothing here: the scenes are then synthetic (see ``scene_source``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import IN_CI, ROOT
+from tests.conftest import IN_CI, ROOT, has_real_data
+from tests.platform.fixtures import SYNTHETIC
 
 LOCAL_TEST_BROKER = "redis://127.0.0.1:6379/15"
 
@@ -26,15 +28,36 @@ def _missing(msg: str):
     pytest.skip(msg)
 
 
+SCENE_CHOICES = ("kitti", SYNTHETIC)
+
+
+@pytest.fixture(scope="session")
+def scene_source(request):
+    """What the platform tests' scenes come from: the real KITTI tracking folder (``kitti_tracking_dir``) when
+    the shared data is there, else ``SYNTHETIC`` (import them with ``fixtures.import_test_scenes``).
+
+    API, review, QA, export and crowd tests need no real data: seeded synthetic scenes, with exact reference
+    boxes, poses and a KITTI-like calibration, serve them as well. ``SANE_TEST_SCENES=synthetic`` takes the
+    synthetic scenes even where the data is; ``SANE_TEST_SCENES=kitti`` takes the real data or nothing (the
+    tests skip without it, and fail under CI=true, as ``data_dir`` does).
+    """
+    choice = os.environ.get("SANE_TEST_SCENES", "").strip().lower()
+    if choice and choice not in SCENE_CHOICES:
+        pytest.fail(f"SANE_TEST_SCENES must be one of {SCENE_CHOICES} or unset, not {choice!r}")
+    if choice == SYNTHETIC or (not choice and not has_real_data()):
+        return SYNTHETIC
+    return request.getfixturevalue("kitti_tracking_dir")
+
+
 @pytest.fixture(scope="session")
 def broker_url() -> str:
     """The configured Redis broker, or a local test database on Redis when none is configured."""
     url = os.environ.get("CELERY_BROKER_URL") or LOCAL_TEST_BROKER
-    try:
-        import redis
+    import redis
 
+    try:
         redis.Redis.from_url(url, socket_connect_timeout=2).ping()
-    except Exception as exc:  # any connection failure means the service is absent
+    except (redis.RedisError, OSError, ValueError) as exc:  # any connection failure means the service is absent
         _missing(f"Redis broker {url} not reachable ({exc.__class__.__name__})")
     return url
 
@@ -51,7 +74,7 @@ class WorkerProcess:
         self.log_path = Path(log_dir or os.environ.get("SANE_VAR_DIR") or tempfile.gettempdir()) / f"{self.name}.log"
         self.proc: subprocess.Popen | None = None
 
-    def start(self, timeout: float = 60.0) -> "WorkerProcess":
+    def start(self, timeout: float = 60.0) -> WorkerProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "w")
         pool = ["--pool=solo"] if self.concurrency == 1 else ["--pool=prefork", f"--concurrency={self.concurrency}"]

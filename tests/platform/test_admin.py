@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from django.urls import reverse
 
-from tasks.models import AnnotationTask, Project, Scene
 from tasks.actions.tasks import split_ranges
+from tasks.models import AnnotationTask, Project, Scene
 from tests.platform.fixtures import media_dir  # noqa: F401
 
 pytestmark = pytest.mark.django_db

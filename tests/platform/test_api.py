@@ -1,5 +1,6 @@
-"""The annotation API on a real KITTI sequence: versioned boxes, autosave batches, one-click, re-fit,
-tracking, settings per worker, events and time per object, submit, the binary points payload."""
+"""The annotation API on a 5-frame scene (KITTI tracking sequence 0006 where the real data is, else a
+synthetic one): versioned boxes, autosave batches, one-click, re-fit, tracking, settings per worker,
+events and time per object, submit, the binary points payload."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ from datetime import timedelta
 
 import numpy as np
 import pytest
-from django.core.management import call_command
 from django.utils import timezone
 from rest_framework.test import APIClient
 
@@ -18,32 +18,38 @@ from sane.payload import decode_payload
 from tasks.actions import annotation as act
 from tasks.actions.frames import load_frame_points
 from tasks.models import AnnotationEvent, AnnotationTask, Assignment, Box, Proposal, ReferenceBox, Scene
-from tests.platform.fixtures import media_dir  # noqa: F401
+from tests.platform.fixtures import SYNTHETIC, import_test_scenes, media_dir  # noqa: F401
 from workers.models import Worker
 
 pytestmark = pytest.mark.django_db
 
 SEQUENCE = "0006"  # 5 frames, two cars
+FRAMES = 5  # of the scene, real or synthetic
 
 
 # --- shared fixtures and helpers (test_api_access.py imports them) ----------------------------------
 
 @pytest.fixture(scope="session")
-def kitti_sequence(kitti_tracking_dir, tmp_path_factory):
-    """A KITTI tracking folder holding only sequence 0006 (links to the shared data, never copies)."""
+def api_sequence(scene_source, tmp_path_factory):
+    """A KITTI tracking folder holding only sequence 0006 (links to the shared data, never copies), or
+    ``SYNTHETIC`` where the scenes are synthetic."""
+    if scene_source == SYNTHETIC:
+        return SYNTHETIC
     root = tmp_path_factory.mktemp("kitti-0006") / "training"
     for sub, name in (("velodyne", SEQUENCE), ("label_02", f"{SEQUENCE}.txt"), ("calib", f"{SEQUENCE}.txt"),
                       ("oxts", f"{SEQUENCE}.txt")):
         (root / sub).mkdir(parents=True)
-        (root / sub / name).symlink_to(kitti_tracking_dir / "training" / sub / name)
+        (root / sub / name).symlink_to(scene_source / "training" / sub / name)
     return root
 
 
 @pytest.fixture
-def scene(kitti_sequence, media_dir):
+def scene(api_sequence, media_dir):
     act.clear_context_cache()
-    call_command("import_scenes", "--project", "p", str(kitti_sequence), verbosity=0)
-    return Scene.objects.get()
+    import_test_scenes(api_sequence, "p", frames=FRAMES)
+    row = Scene.objects.get()
+    assert row.frame_count == FRAMES and row.has_poses
+    return row
 
 
 def make_assignment(scene, start=0, end=4, worker="w1", tool_config="all", user=None, gold=(1,)):
@@ -81,8 +87,15 @@ def simulated_click(frame, ref) -> list[float]:
 
 
 def first_car(scene, index=0):
+    """Frame ``index`` and its best-seen reference car: the one with the most points of those also in the next
+    frame (KITTI 0006's car in front; on a synthetic street, all around, the nearest well-seen one)."""
     frame = scene.frames.get(index=index)
-    return frame, ReferenceBox.objects.filter(frame=frame, class_name="Car").order_by("id").first()
+    cars = list(ReferenceBox.objects.filter(frame=frame, class_name="Car").order_by("id"))
+    following = set(ReferenceBox.objects.filter(frame__scene=scene, frame__index=index + 1)
+                    .values_list("track_id", flat=True))
+    cars = [r for r in cars if r.track_id in following] or cars
+    points = load_frame_points(frame)[:, :3].astype(np.float64)
+    return frame, max(cars, key=lambda r: int(points_in_box(points, r.as_array()).sum()))
 
 
 def new_box(client, assignment, frame=0, box=(10, 2, -0.9, 4, 1.7, 1.5, 0.3), **extra):
@@ -204,7 +217,8 @@ def test_refit_and_estimate_height_pull_a_sloppy_box_onto_the_car(scene):
     frame, ref = first_car(scene)
     truth = ref.as_array()
     sloppy = truth + np.array([0.4, -0.3, 0.5, 0.6, 0.3, 0.8, 0.1])
-    fitted = c.post(api(a, "frames/0/refit/"), {"box": sloppy.tolist(), "class_name": "Car"}, format="json").json()["box"]
+    fitted = c.post(api(a, "frames/0/refit/"), {"box": sloppy.tolist(), "class_name": "Car"},
+                    format="json").json()["box"]
     assert bev_iou(np.array(fitted), truth) > bev_iou(sloppy, truth)
     tall = truth.copy()
     tall[2] += 1.0
@@ -260,15 +274,18 @@ def test_proposals_come_from_precompute(scene):
     c = worker_client(a)
     proposals = c.get(api(a, "frames/0/proposals/")).json()
     assert proposals and {"id", "kind", "class_name", "score", "box"} <= set(proposals[0])
-    # a learned model scored them: the real cars are likely objects, most of the rest are not
+    # a learned model scored them: the cars are likely objects, most of what is no object is not
     min_score = c.get(api(a)).json()["proposal_min_score"]
     assert min_score == precompute.min_shown_score() > 0
     from sane.iou import bev_iou_matrix
 
-    refs = np.array([r.as_array() for r in ReferenceBox.objects.filter(frame__index=0, frame__scene=scene)])
-    best = bev_iou_matrix(np.array([p["box"] for p in proposals]), refs).max(axis=1)
+    refs = list(ReferenceBox.objects.filter(frame__index=0, frame__scene=scene))
+    iou = bev_iou_matrix(np.array([p["box"] for p in proposals]), np.array([r.as_array() for r in refs]))
+    cars = np.array([r.class_name in ("Car", "Van") for r in refs])
+    assert cars.any()
+    on_a_car, best = iou[:, cars].max(axis=1) > 0.5, iou.max(axis=1)
     scores = np.array([p["score"] for p in proposals])
-    assert (best > 0.5).any() and np.all(scores[best > 0.5] >= min_score)
+    assert on_a_car.any() and np.all(scores[on_a_car] >= min_score)
     assert np.mean(scores[best == 0] < min_score) > 0.8
     assert "scored by" in Proposal.objects.filter(frame__scene=scene).first().model_name
     # the stored segmentation feeds one-click
@@ -280,7 +297,6 @@ def test_proposals_come_from_precompute(scene):
 
 
 def test_context_cache_keeps_a_few_frames(scene):
-    a = make_assignment(scene)
     for frame in scene.frames.all():
         act.frame_context(frame)
     assert act.cached_frame_count() == act.CONTEXT_CACHE_SIZE
@@ -369,9 +385,9 @@ def test_submit_needs_every_frame_then_ends_the_assignment(scene):
     late = new_box(c, a, box=[20, 2, -1, 4, 2, 1.5, 0])
     assert late.status_code == 409 and "can no longer be changed" in late.json()["detail"]
     assert c.post(api(a, "submit/")).status_code == 409
-    synced = c.post(api(a, "sync/"), {"ops": [{"id": "x", "op": "create", "uid": str(uuid.uuid4()),
-                                               "state": {"frame": 0, "class_name": "Car", "box": [1, 1, -1, 4, 2, 1.5, 0]}}]},
-                    format="json").json()
+    late_op = {"id": "x", "op": "create", "uid": str(uuid.uuid4()),
+               "state": {"frame": 0, "class_name": "Car", "box": [1, 1, -1, 4, 2, 1.5, 0]}}
+    synced = c.post(api(a, "sync/"), {"ops": [late_op]}, format="json").json()
     assert synced["results"][0]["closed"]
     assert c.get(api(a)).json()["writable"] is False  # still readable
 

@@ -16,7 +16,15 @@ from tasks.actions.annotators import set_blocked
 from tasks.models import DontCareRegion, ReferenceBox
 from tests.platform.fixtures import media_dir  # noqa: F401
 from tests.platform.test_api import (  # noqa: F401 - fixtures
-    api, capability, first_car, kitti_sequence, make_assignment, new_box, scene, simulated_click, worker_client,
+    api,
+    api_sequence,
+    capability,
+    first_car,
+    make_assignment,
+    new_box,
+    scene,
+    simulated_click,
+    worker_client,
 )
 
 pytestmark = pytest.mark.django_db

@@ -38,8 +38,8 @@ def test_worker_config_is_safe():
 
 def test_eager_mode_without_broker(settings):
     """With no broker the same job runs in-process (the embedded default)."""
-    from tasks.jobs import health_check
     from sane_platform.celery import app
+    from tasks.jobs import health_check
 
     previous = app.conf.task_always_eager
     app.conf.task_always_eager = True

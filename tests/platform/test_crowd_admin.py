@@ -48,8 +48,8 @@ def test_changelists_render(admin_client, builtin_pub, model):
 
 def test_worker_list_shows_statistics(admin_client, builtin_pub):
     crowd = submitted(builtin_pub, 1, agreement_iou=0.75, gold_iou=0.66, gold_recall=1.0)[0]
-    Payment.objects.create(key="reward-x", kind="reward", worker=worker_of(crowd.assignment), assignment=crowd.assignment,
-                           backend="builtin", amount_cents=50, status="sent")
+    Payment.objects.create(key="reward-x", kind="reward", worker=worker_of(crowd.assignment),
+                           assignment=crowd.assignment, backend="builtin", amount_cents=50, status="sent")
     html = admin_client.get(reverse("admin:workers_worker_changelist")).content.decode()
     assert "0.750" in html and "0.660" in html and "$0.50" in html
 

@@ -7,7 +7,7 @@ canned response are checked against AWS's own MTurk service model.
 from __future__ import annotations
 
 import uuid
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 
 import boto3
 import pytest
@@ -40,7 +40,7 @@ def mturk_client():
 
 def hit(hit_id="3AQN9REUTFGXCRWFMS2Q7QA2SRUDYF", annotation="sane:x", max_assignments=2, **extra) -> dict:
     """A HIT as CreateHIT/GetHIT/ListHITs return it (checked against the service model by the Stubber)."""
-    now = datetime(2026, 5, 1, 12, 0, tzinfo=timezone.utc)
+    now = datetime(2026, 5, 1, 12, 0, tzinfo=UTC)
     return {"HITId": hit_id, "HITTypeId": "3X8Z0TYPE0000000000000000000001",
             "HITGroupId": "3GROUP0000000000000000000000001",
             "CreationTime": now, "Title": "t", "Description": "d", "HITStatus": "Assignable",
@@ -49,7 +49,7 @@ def hit(hit_id="3AQN9REUTFGXCRWFMS2Q7QA2SRUDYF", annotation="sane:x", max_assign
 
 
 def remote_assignment(assignment_id, worker_id, hit_id, status="Submitted") -> dict:
-    t = datetime(2026, 5, 1, 13, 0, tzinfo=timezone.utc)
+    t = datetime(2026, 5, 1, 13, 0, tzinfo=UTC)
     row = {"AssignmentId": assignment_id, "WorkerId": worker_id, "HITId": hit_id, "AssignmentStatus": status,
            "AcceptTime": t, "SubmitTime": t + timedelta(minutes=20)}
     if status == "Approved":

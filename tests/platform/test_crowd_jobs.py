@@ -6,11 +6,11 @@ from __future__ import annotations
 import pytest
 from django.utils import timezone
 
+from sane_platform.celery import BEAT_SCHEDULE
 from tasks.models import Assignment
 from tests.platform.fixtures import worker_database_url
 from tests.platform.test_crowd_fixtures import crowd_settings, make_task  # noqa: F401
 from workers.actions.publishing import publish_project
-from sane_platform.celery import BEAT_SCHEDULE
 from workers.models import CrowdAssignment, Payment, Publication, Worker
 
 

@@ -23,7 +23,8 @@ def test_demo_setup_is_ready_and_idempotent(media_dir, admin_user, client):
     assignment = Assignment.objects.get(user=admin_user)
     url = out.getvalue().split("annotate as admin: ")[1].split()[0]
     assert url.endswith(f"/annotate/assignment/{assignment.pk}/")
-    before = (Scene.objects.count(), Proposal.objects.count(), AnnotationTask.objects.count(), Assignment.objects.count())
+    before = (Scene.objects.count(), Proposal.objects.count(), AnnotationTask.objects.count(),
+              Assignment.objects.count())
     call_command("demo_setup", frames=2, stdout=io.StringIO())
     assert (Scene.objects.count(), Proposal.objects.count(), AnnotationTask.objects.count(),
             Assignment.objects.count()) == before

@@ -1,7 +1,11 @@
-"""Export of accepted labels: the engine's readers read the files back to the same boxes."""
+"""Export of accepted labels: the engine's readers read the files back to the same boxes.
+
+On ``qa_scene`` (real KITTI or synthetic, see ``scene_source``); comparing with KITTI's own label files
+takes the real data."""
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 import zipfile
@@ -19,7 +23,7 @@ from tasks.actions.qa import accept_boxes, fix_box, run_task_qa
 from tasks.export import calibration_of, export_project
 from tasks.models import AnnotationTask, Assignment, Box, ConsensusBox, Frame, QAReport
 from tests.platform.fixtures import media_dir  # noqa: F401
-from tests.platform.test_qa import kitti_qa  # noqa: F401
+from tests.platform.test_qa import kitti_qa_scene, qa_scene  # noqa: F401
 
 pytestmark = pytest.mark.django_db
 
@@ -32,32 +36,44 @@ def _accepted(scene):
     return out
 
 
+def _sequence(index_text: str, scene) -> str:
+    """The sequence name a kitti-tracking export gave ``scene``, from its scenes.csv (a numeric scene name is
+    kept, others are numbered)."""
+    return next(r["sequence"] for r in csv.DictReader(io.StringIO(index_text)) if r["scene"] == scene.name)
+
+
 def _sorted(boxes, classes, tids=None):
     order = np.lexsort((boxes[:, 1], boxes[:, 0])) if len(boxes) else np.zeros(0, int)
     return boxes[order], [classes[i] for i in order], None if tids is None else np.asarray(tids)[order]
 
 
-@pytest.fixture
-def accepted(kitti_qa):
-    run_task_qa(kitti_qa["task"].pk)
-    report = QAReport.objects.get(task=kitti_qa["task"])
+def accept_and_fix(qa):
+    """Run QA on the scene's task, accept the majority, and make one reviewer fix (so the export is not just
+    the consensus)."""
+    run_task_qa(qa["task"].pk)
+    report = QAReport.objects.get(task=qa["task"])
     accept_boxes(report)
-    # one reviewer fix, so the export is not just the consensus
     box = report.boxes.filter(accepted=True, frame__index=2).first()
     fix_box(box, box.as_array() + [0.2, -0.1, 0, 0.1, 0, 0, 0.05], "Car", 77)
-    return kitti_qa
+    return qa
 
 
-def test_kitti_tracking_export_reads_back_to_the_same_boxes(accepted, kitti_tracking_dir, tmp_path):
+@pytest.fixture
+def accepted(qa_scene):
+    return accept_and_fix(qa_scene)
+
+
+def test_kitti_tracking_export_reads_back_to_the_same_boxes(accepted, tmp_path):
     scene = accepted["scene"]
     call_command("export_labels", "--project", "qa", "--format", "kitti-tracking", "--out", str(tmp_path),
                  verbosity=0)
-    calib = read_kitti_calib(tmp_path / "calib" / f"{scene.name}.txt")
+    seq = _sequence((tmp_path / "scenes.csv").read_text(), scene)
+    calib = read_kitti_calib(tmp_path / "calib" / f"{seq}.txt")
     frame0 = Frame.objects.get(scene=scene, index=0)
     ours = calibration_of(frame0)
     np.testing.assert_allclose(calib.rect_from_velo, ours.rect_from_velo, atol=1e-12)
     np.testing.assert_allclose(calib.P2, ours.P2, atol=1e-12)
-    read = read_kitti_tracking_labels(tmp_path / "label_02" / f"{scene.name}.txt", calib)
+    read = read_kitti_tracking_labels(tmp_path / "label_02" / f"{seq}.txt", calib)
     want = _accepted(scene)
     assert sorted(read) == sorted(want)  # every frame with an accepted box, and only those
     mapping = {}
@@ -72,8 +88,20 @@ def test_kitti_tracking_export_reads_back_to_the_same_boxes(accepted, kitti_trac
     assert len(set(mapping.values())) == len(mapping)
     assert "DontCare" not in {c for lab in read.values() for c in lab.classes}
     assert any(len(lab.dontcare) for lab in read.values())  # the frames' DontCare regions come along
-    # the exported consensus is close to KITTI's own labels
+    # the exported consensus is close to the scene's reference labels
+    refs = {f: np.array([b for _, _, b in rows]).reshape(-1, 7) for f, rows in accepted["refs_by_frame"].items()}
+    ious = np.concatenate([score_boxes(read[f].boxes, refs[f]) for f in read])
+    assert ious.mean() > 0.8
+
+
+def test_kitti_tracking_export_is_close_to_kittis_own_labels(kitti_qa_scene, kitti_tracking_dir, tmp_path):
+    scene = accept_and_fix(kitti_qa_scene)["scene"]
+    export_project(scene.project, "kitti-tracking", tmp_path)
+    assert _sequence((tmp_path / "scenes.csv").read_text(), scene) == scene.name  # KITTI's sequence number kept
+    calib = read_kitti_calib(tmp_path / "calib" / f"{scene.name}.txt")
+    read = read_kitti_tracking_labels(tmp_path / "label_02" / f"{scene.name}.txt", calib)
     kitti = read_kitti_tracking_labels(kitti_tracking_dir / "training" / "label_02" / f"{scene.name}.txt", calib)
+    assert read and set(read) <= set(kitti)
     ious = np.concatenate([score_boxes(read[f].boxes, kitti[f].boxes) for f in read])
     assert ious.mean() > 0.8
 
@@ -117,41 +145,46 @@ def test_json_export_reads_back_with_points(accepted, tmp_path):
     assert engine.frames[4].calib is not None and engine.frames[4].pose is not None
 
 
-def test_tracks_continue_across_task_boundaries(kitti_qa, tmp_path):
+def test_tracks_continue_across_task_boundaries(qa_scene, tmp_path):
     """The scene split in two tasks: a car keeps one track id across the boundary."""
-    task = kitti_qa["task"]
+    task = qa_scene["task"]
     AnnotationTask.objects.filter(pk=task.pk).update(frame_end=5, gold_frames=[0, 3])
     second = AnnotationTask.objects.create(scene=task.scene, frame_start=6, frame_end=11, gold_frames=[6, 9],
                                            assignments_wanted=3)
-    for a in kitti_qa["assignments"].values():
+    for a in qa_scene["assignments"].values():
         b = Assignment.objects.create(task=second, annotator=a.annotator, status=Assignment.Status.SUBMITTED)
         Box.objects.filter(assignment=a, frame__index__gte=6).update(assignment=b)
     for t in (task.pk, second.pk):
         run_task_qa(t)
         accept_boxes(QAReport.objects.get(task_id=t))
     export_project(task.scene.project, "kitti-tracking", tmp_path)
-    scene = kitti_qa["scene"]
-    calib = read_kitti_calib(tmp_path / "calib" / f"{scene.name}.txt")
-    read = read_kitti_tracking_labels(tmp_path / "label_02" / f"{scene.name}.txt", calib)
-    # follow each reference track: its exported boxes (matched by IoU) carry one track id
+    scene = qa_scene["scene"]
+    seq = _sequence((tmp_path / "scenes.csv").read_text(), scene)
+    calib = read_kitti_calib(tmp_path / "calib" / f"{seq}.txt")
+    read = read_kitti_tracking_labels(tmp_path / "label_02" / f"{seq}.txt", calib)
+    # follow each reference track: its exported boxes (matched by IoU) carry one track id in each task, and
+    # one over both when the track is seen in the boundary frames 5 and 6 (the export links tracks there; a
+    # track unseen in frame 5 or 6, as an occluded one, starts a new id after the boundary)
     crossing = 0
-    for track in {t for rows in kitti_qa["refs_by_frame"].values() for t, _, _ in rows}:
-        ids, frames = set(), set()
-        for f, rows in kitti_qa["refs_by_frame"].items():
+    for track in {t for rows in qa_scene["refs_by_frame"].values() for t, _, _ in rows}:
+        ids: dict[int, int] = {}  # frame -> exported track id
+        for f, rows in qa_scene["refs_by_frame"].items():
             for t, _, box in rows:
                 if t != track or f not in read:
                     continue
                 iou = bev_iou_paired(read[f].boxes, np.repeat(box[None], len(read[f]), axis=0))
                 if iou.size and iou.max() > 0.5:
-                    ids.add(int(read[f].track_ids[int(np.argmax(iou))]))
-                    frames.add(f)
-        assert len(ids) <= 1, f"reference track {track} split into exported tracks {ids}"
-        crossing += bool({5, 6} <= frames)
+                    ids[f] = int(read[f].track_ids[int(np.argmax(iou))])
+        for side in ({i for f, i in ids.items() if f <= 5}, {i for f, i in ids.items() if f >= 6}):
+            assert len(side) <= 1, f"reference track {track} split into exported tracks {side} in one task"
+        if {5, 6} <= set(ids):
+            assert len(set(ids.values())) == 1, f"reference track {track} split into exported tracks {ids}"
+            crossing += 1
     assert crossing >= 1  # at least one track is seen on both sides of the boundary
 
 
-def test_nothing_accepted_exports_nothing(kitti_qa, tmp_path, capsys):
-    run_task_qa(kitti_qa["task"].pk)
+def test_nothing_accepted_exports_nothing(qa_scene, tmp_path, capsys):
+    run_task_qa(qa_scene["task"].pk)
     call_command("export_labels", "--project", "qa", "--format", "kitti-tracking", "--out", str(tmp_path / "o"))
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["boxes"] == 0
     assert not (tmp_path / "o" / "label_02").exists()
@@ -175,8 +208,10 @@ def test_admin_export_answers_with_a_zip(admin_client, accepted):
     project = accepted["scene"].project
     res = admin_client.post(reverse("admin:tasks_qareport_export"), {"project": project.pk, "format": "kitti-tracking"})
     assert res.status_code == 200 and res["Content-Type"] == "application/zip"
-    names = zipfile.ZipFile(io.BytesIO(res.content)).namelist()
-    assert f"label_02/{accepted['scene'].name}.txt" in names and "scenes.csv" in names
+    archive = zipfile.ZipFile(io.BytesIO(res.content))
+    assert "scenes.csv" in archive.namelist()
+    seq = _sequence(archive.read("scenes.csv").decode(), accepted["scene"])
+    assert f"label_02/{seq}.txt" in archive.namelist() and f"calib/{seq}.txt" in archive.namelist()
     report = QAReport.objects.get()
     res = admin_client.post(reverse("admin:tasks_qareport_changelist"),
                             {"action": "export_kitti_object", "_selected_action": [report.pk]})

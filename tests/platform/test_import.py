@@ -1,4 +1,7 @@
-"""import_scenes: every real folder lands with the right scenes, frames and reference boxes, once."""
+"""import_scenes: every real folder lands with the right scenes, frames and reference boxes, once.
+
+Reading the real folders takes the real data; the import's own rules (once only, label modes) run on
+synthetic scenes without it (see ``scene_source``)."""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from django.core.management import CommandError, call_command
 from sane.io import load_dataset
 from tasks.actions.frames import load_frame_points
 from tasks.models import DontCareRegion, Frame, Project, Proposal, ReferenceBox, Scene
-from tests.platform.fixtures import media_dir, stored_files  # noqa: F401
+from tests.platform.fixtures import SYNTHETIC, media_dir, stored_files  # noqa: F401
 
 pytestmark = pytest.mark.django_db
 
@@ -55,19 +58,33 @@ def test_import_nuscenes_json(nuscenes_dir, media_dir):
     assert ReferenceBox.objects.count() == 69
 
 
-def test_reimport_is_a_no_op(kitti_tracking_dir, media_dir):
-    call_command("import_scenes", "--project", "p", str(kitti_tracking_dir), verbosity=0)
+def test_reimport_is_a_no_op(scene_source, media_dir):
+    # the KITTI tracking folder, or a synthetic scene made afresh each time (same seed, same data)
+    source = ["--synthetic", "1", "--synthetic-frames", "2"] if scene_source == SYNTHETIC else [str(scene_source)]
+    call_command("import_scenes", "--project", "p", *source, verbosity=0)
     before = (Scene.objects.count(), Frame.objects.count(), ReferenceBox.objects.count(), len(stored_files(media_dir)))
-    call_command("import_scenes", "--project", "p", str(kitti_tracking_dir), verbosity=0)
+    assert before[0] >= 1 and before[2] > 0
+    call_command("import_scenes", "--project", "p", *source, verbosity=0)
     after = (Scene.objects.count(), Frame.objects.count(), ReferenceBox.objects.count(), len(stored_files(media_dir)))
     assert before == after
 
 
-def test_labels_as_proposals_or_ignored(kitti_object_dir, media_dir):
-    call_command("import_scenes", "--project", "a", "--labels", "proposals", str(kitti_object_dir), verbosity=0)
+@pytest.fixture
+def small_source(scene_source, request) -> tuple[list[str], int]:
+    """import_scenes arguments of one small scene and its frame count: the KITTI object folder, or 2 synthetic
+    frames."""
+    if scene_source == SYNTHETIC:
+        return ["--synthetic", "1", "--synthetic-frames", "2"], 2
+    return [str(request.getfixturevalue("kitti_object_dir"))], 10
+
+
+def test_labels_as_proposals_or_ignored(small_source, media_dir):
+    source, frames = small_source
+    call_command("import_scenes", "--project", "a", "--labels", "proposals", *source, verbosity=0)
     assert Proposal.objects.count() > 0 and ReferenceBox.objects.count() == 0
-    call_command("import_scenes", "--project", "b", "--labels", "ignore", str(kitti_object_dir), verbosity=0)
-    assert Scene.objects.filter(project__name="b").get().frames.count() == 10
+    call_command("import_scenes", "--project", "b", "--labels", "ignore", *source, verbosity=0)
+    assert Scene.objects.filter(project__name="b").get().frames.count() == frames
+    assert Proposal.objects.filter(frame__scene__project__name="b").count() == 0 and ReferenceBox.objects.count() == 0
 
 
 def test_broken_folder_leaves_nothing(kitti_object_dir, media_dir, tmp_path):

@@ -3,14 +3,21 @@ publishing, a retried publish, paginated sync, approve, reject, bonus, and servi
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import pytest
 from botocore.stub import ANY
 
 from tasks.models import Assignment
-from tests.platform.test_crowd_fixtures import (ENDPOINT, SITE, crowd_settings, hit, make_task,  # noqa: F401
-                                                remote_assignment, stubbed)
+from tests.platform.test_crowd_fixtures import (  # noqa: F401
+    ENDPOINT,
+    SITE,
+    crowd_settings,
+    hit,
+    make_task,
+    remote_assignment,
+    stubbed,
+)
 from workers.actions import decisions
 from workers.actions.publishing import publish_project, publish_task
 from workers.actions.sync import sync_publication
@@ -211,7 +218,7 @@ def test_missing_credentials_are_a_clear_error(settings, monkeypatch):
 def test_expire(stubbed):
     client, stub = stubbed
     stub.add_response("update_expiration_for_hit", {},
-                      expected_params={"HITId": HIT_ID, "ExpireAt": datetime(2015, 1, 1, tzinfo=timezone.utc)})
+                      expected_params={"HITId": HIT_ID, "ExpireAt": datetime(2015, 1, 1, tzinfo=UTC)})
     backend(client).expire(HIT_ID)
 
 

@@ -10,7 +10,7 @@ from django.core.management import call_command
 from tasks.actions import precompute
 from tasks.jobs import start_precompute
 from tasks.models import Frame, PrecomputeRun, Proposal, Scene
-from tests.platform.fixtures import media_dir, worker_database_url  # noqa: F401
+from tests.platform.fixtures import import_test_scenes, media_dir, worker_database_url  # noqa: F401
 
 
 def _import_synthetic(frames=3):
@@ -97,9 +97,10 @@ def _send(client_app, scene):
 
 @pytest.mark.celery_worker
 @pytest.mark.django_db(transaction=True)
-def test_real_worker_precomputes_real_kitti_scene(kitti_tracking_dir, media_dir, celery_worker_factory, client_app):
-    call_command("import_scenes", "--project", "p", str(kitti_tracking_dir / "training"), verbosity=0)
-    scene = Scene.objects.order_by("frame_count").first()  # the 5-frame sequence
+def test_real_worker_precomputes_a_scene(scene_source, media_dir, celery_worker_factory, client_app):
+    import_test_scenes(scene_source, "p", frames=5)
+    scene = Scene.objects.order_by("frame_count").first()  # KITTI's 5-frame sequence, or the synthetic one
+    assert scene.frame_count == 5
     celery_worker_factory(env=_worker_env(media_dir))
     _send(client_app, scene).get(timeout=300)
     scene = _wait_ready(scene.pk)
@@ -112,10 +113,10 @@ def test_real_worker_precomputes_real_kitti_scene(kitti_tracking_dir, media_dir,
 
 @pytest.mark.celery_worker
 @pytest.mark.django_db(transaction=True)
-def test_killed_worker_is_redelivered_and_completes(kitti_tracking_dir, media_dir, celery_worker_factory,
-                                                   client_app):
-    call_command("import_scenes", "--project", "p", str(kitti_tracking_dir / "training"), verbosity=0)
-    scene = Scene.objects.order_by("-frame_count").first()  # the 12-frame sequence
+def test_killed_worker_is_redelivered_and_completes(scene_source, media_dir, celery_worker_factory, client_app):
+    import_test_scenes(scene_source, "p", frames=12)
+    scene = Scene.objects.order_by("-frame_count").first()  # KITTI's 12-frame sequence, or the synthetic one
+    assert scene.frame_count == 12
     worker = celery_worker_factory(env=_worker_env(media_dir))
     _send(client_app, scene)
     deadline = time.monotonic() + 240

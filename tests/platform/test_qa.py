@@ -1,4 +1,5 @@
-"""QA on the platform: three simulated workers on a real KITTI scene, one of them careless.
+"""QA on the platform: three simulated workers on a 12-frame scene (KITTI tracking sequence 0000 where the
+real data is, else a synthetic one), one of them careless.
 
 The report's figures must equal ``sane.qa`` computed directly on the same boxes, the careless
 worker must come last, running QA twice must change nothing, and trust must follow the scores.
@@ -18,18 +19,28 @@ from django.core.management import call_command
 from sane.metrics import summarize_ious
 from sane.qa import aggregate
 from tasks.actions.qa import accept_boxes, run_task_qa
-from tasks.models import AnnotationEvent, AnnotationTask, Annotator, Assignment, Box, ConsensusBox, QAReport, ReferenceBox, Scene
+from tasks.models import (
+    AnnotationEvent,
+    AnnotationTask,
+    Annotator,
+    Assignment,
+    Box,
+    ConsensusBox,
+    QAReport,
+    ReferenceBox,
+    Scene,
+)
 from tasks.qa import is_complete
-from tasks.timing import IDLE_AFTER_S, active_seconds, annotation_time
 from tasks.reports import build_report
-from tests.platform.fixtures import media_dir  # noqa: F401
+from tasks.timing import IDLE_AFTER_S, active_seconds, annotation_time
+from tests.platform.fixtures import import_test_scenes, media_dir  # noqa: F401
 from workers.models import TrustChange, Worker
 
 GOOD = dict(pos=0.04, size=0.03, yaw=0.01, miss=0.0, spurious=0, switch=False, seconds=10.0)
 CARELESS = dict(pos=0.45, size=0.25, yaw=0.12, miss=0.3, spurious=2, switch=True, seconds=4.0)
 PROFILES = (("alice", GOOD), ("bob", GOOD), ("carl", CARELESS))
 GOLD = [0, 3, 6, 9]
-T0 = dt.datetime(2026, 1, 5, 9, 0, tzinfo=dt.timezone.utc)
+T0 = dt.datetime(2026, 1, 5, 9, 0, tzinfo=dt.UTC)
 
 
 def simulate(refs_by_frame: dict, profile: dict, rng: np.random.Generator, offset: int) -> list[tuple]:
@@ -58,9 +69,21 @@ def simulate(refs_by_frame: dict, profile: dict, rng: np.random.Generator, offse
 
 
 @pytest.fixture
-def kitti_qa(kitti_tracking_dir, media_dir, db):
-    """A 12-frame KITTI tracking scene with one task and three submitted assignments."""
-    call_command("import_scenes", "--project", "qa", str(kitti_tracking_dir), verbosity=0)
+def qa_scene(scene_source, media_dir, db):
+    """A 12-frame scene with reference boxes, one task and three submitted assignments (``make_qa_scene``)."""
+    return make_qa_scene(scene_source)
+
+
+@pytest.fixture
+def kitti_qa_scene(kitti_tracking_dir, media_dir, db):
+    """``qa_scene`` on the real KITTI sequence whatever ``scene_source`` says, for tests about KITTI's own labels."""
+    return make_qa_scene(kitti_tracking_dir)
+
+
+def make_qa_scene(source) -> dict:
+    """Import ``source`` (the KITTI tracking folder: its 12-frame sequence is taken; or a 12-frame synthetic
+    scene), then one task over its 12 frames, gold frames ``GOLD``, and three submitted assignments."""
+    import_test_scenes(source, "qa", frames=12)
     scene = Scene.objects.filter(project__name="qa").order_by("-frame_count").first()
     assert scene.frame_count == 12
     task = AnnotationTask.objects.create(scene=scene, frame_start=0, frame_end=11, gold_frames=GOLD,
@@ -73,8 +96,8 @@ def kitti_qa(kitti_tracking_dir, media_dir, db):
     subs, assignments = {}, {}
     for n, (name, profile) in enumerate(PROFILES):
         worker = Worker.objects.create(external_id=name, display_name=name)
-        a = Assignment.objects.create(task=task, annotator=worker.annotator, status=Assignment.Status.SUBMITTED, tool_config="all",
-                                      submitted_at=T0)
+        a = Assignment.objects.create(task=task, annotator=worker.annotator, status=Assignment.Status.SUBMITTED,
+                                      tool_config="all", submitted_at=T0)
         items = simulate(refs_by_frame, profile, rng, offset=100 * (n + 1))
         clock = T0
         for f, tid, cls, box in items:
@@ -91,30 +114,30 @@ def kitti_qa(kitti_tracking_dir, media_dir, db):
             "frames": frames, "refs_by_frame": refs_by_frame}
 
 
-def direct(kitti_qa):
+def direct(qa_scene):
     """sane.qa on the simulated boxes themselves (not read back from the database)."""
-    trust = {w: 0.5 for w in kitti_qa["subs"]}  # every new worker's trust
-    return aggregate(kitti_qa["subs"], reference=kitti_qa["reference"], trust=trust, gold_frames=GOLD)
+    trust = {w: 0.5 for w in qa_scene["subs"]}  # every new worker's trust
+    return aggregate(qa_scene["subs"], reference=qa_scene["reference"], trust=trust, gold_frames=GOLD)
 
 
 @pytest.mark.django_db
-def test_report_agrees_with_engine_and_ranks_careless_last(kitti_qa):
-    task = kitti_qa["task"]
+def test_report_agrees_with_engine_and_ranks_careless_last(qa_scene):
+    task = qa_scene["task"]
     assert is_complete(task)
     out = run_task_qa(task.pk)
     assert not out.get("skipped")
     report = QAReport.objects.get(task=task)
-    expected = direct(kitti_qa)
+    expected = direct(qa_scene)
     data = report.data
     # per assignment: the stored scores are sane.qa's
-    for name, a in kitti_qa["assignments"].items():
+    for a in qa_scene["assignments"].values():
         a.refresh_from_db()
         w = str(a.pk)
         assert a.gold_iou == pytest.approx(expected.gold[w]["mean_iou"], abs=1e-12)
         assert a.gold_recall == pytest.approx(expected.gold[w]["recall_50"], abs=1e-12)
         assert a.agreement_iou == pytest.approx(expected.agreement[w]["mean_iou"], abs=1e-12)
         assert data["gold"][w]["ious"] == pytest.approx(expected.gold[w]["ious"], abs=1e-12)
-        assert data["gold"][w]["objects"] == len(kitti_qa["reference"])
+        assert data["gold"][w]["objects"] == len(qa_scene["reference"])
     # consensus: the same clusters and boxes
     assert len(data["clusters"]) == len(expected.clusters) == ConsensusBox.objects.filter(report=report).count()
     got = sorted((c["frame"], tuple(np.round(c["box"], 9))) for c in data["clusters"])
@@ -122,7 +145,7 @@ def test_report_agrees_with_engine_and_ranks_careless_last(kitti_qa):
     assert got == want
     assert data["consensus_gold"]["mean_iou"] == pytest.approx(expected.consensus_gold["mean_iou"], abs=1e-12)
     # the careless worker's spurious boxes are outside the result
-    carl = str(kitti_qa["assignments"]["carl"].pk)
+    carl = str(qa_scene["assignments"]["carl"].pk)
     assert data["agreement"][carl]["extra_boxes"] >= 2
     assert data["gold_tracks"][carl]["id_switches"] + data["agreement_tracks"][carl]["id_switches"] >= 1
 
@@ -135,11 +158,11 @@ def test_report_agrees_with_engine_and_ranks_careless_last(kitti_qa):
     assert row["recall"] == pytest.approx(pooled["recall_50"], abs=1e-12)
     assert row["basis"] == "gold" and row["assignments"] == 3 and row["workers"] == 3
     times = [data["assignments"][w]["time"] for w in expected.workers]
-    assert [t["objects"] for t in times] == [len(kitti_qa["subs"][w]) for w in expected.workers]
+    assert [t["objects"] for t in times] == [len(qa_scene["subs"][w]) for w in expected.workers]
     assert row["time_per_object"] == pytest.approx(sum(t["seconds"] for t in times) / sum(t["objects"] for t in times))
-    for name, a in kitti_qa["assignments"].items():
+    for a in qa_scene["assignments"].values():
         assert data["assignments"][str(a.pk)]["time"] == annotation_time(a, list(Box.objects.filter(assignment=a)))
-    fast, slow = (data["assignments"][str(kitti_qa["assignments"][n].pk)]["time"]["per_object"]
+    fast, slow = (data["assignments"][str(qa_scene["assignments"][n].pk)]["time"]["per_object"]
                   for n in ("carl", "alice"))
     assert fast < slow  # the careless worker was quicker
     cons = next(r for r in rep["table1"] if r["setting"] == "consensus")
@@ -158,8 +181,8 @@ def test_report_agrees_with_engine_and_ranks_careless_last(kitti_qa):
 
 
 @pytest.mark.django_db
-def test_running_qa_twice_changes_nothing(kitti_qa):
-    task = kitti_qa["task"]
+def test_running_qa_twice_changes_nothing(qa_scene):
+    task = qa_scene["task"]
     run_task_qa(task.pk)
     snapshot = (QAReport.objects.count(), ConsensusBox.objects.count(),
                 sorted(Worker.objects.values_list("external_id", "annotator__trust")),
@@ -170,10 +193,10 @@ def test_running_qa_twice_changes_nothing(kitti_qa):
                         sorted(Worker.objects.values_list("external_id", "annotator__trust")),
                         sorted(Assignment.objects.values_list("pk", "agreement_iou", "gold_iou", "gold_recall")))
     # approving an assignment does not make the report stale
-    Assignment.objects.filter(pk=kitti_qa["assignments"]["alice"].pk).update(status=Assignment.Status.APPROVED)
+    Assignment.objects.filter(pk=qa_scene["assignments"]["alice"].pk).update(status=Assignment.Status.APPROVED)
     assert run_task_qa(task.pk)["skipped"]
     # a changed box makes a new report, but trust moves only once per assignment
-    box = Box.objects.filter(assignment=kitti_qa["assignments"]["bob"]).first()
+    box = Box.objects.filter(assignment=qa_scene["assignments"]["bob"]).first()
     Box.objects.filter(pk=box.pk).update(x=box.x + 0.3)
     out = run_task_qa(task.pk)
     assert not out.get("skipped") and QAReport.objects.filter(task=task).count() == 2
@@ -187,26 +210,26 @@ def test_running_qa_twice_changes_nothing(kitti_qa):
 
 
 @pytest.mark.django_db
-def test_trust_weights_the_next_tasks_consensus(kitti_qa):
-    task = kitti_qa["task"]
+def test_trust_weights_the_next_tasks_consensus(qa_scene):
+    task = qa_scene["task"]
     Annotator.objects.filter(worker__external_id="carl").update(trust=0.01)
     Annotator.objects.filter(worker__external_id__in=["alice", "bob"]).update(trust=0.9)
     run_task_qa(task.pk)
     data = QAReport.objects.get(task=task).data
-    carl = str(kitti_qa["assignments"]["carl"].pk)
+    carl = str(qa_scene["assignments"]["carl"].pk)
     change = TrustChange.objects.get(assignment_id=int(carl))
     assert change.before == pytest.approx(0.01) and change.report.task_id == task.pk
     assert data["assignments"][carl]["trust"] == pytest.approx(0.01)
-    trust = {w: 0.9 for w in kitti_qa["subs"]}
+    trust = {w: 0.9 for w in qa_scene["subs"]}
     trust[carl] = 0.01
-    expected = aggregate(kitti_qa["subs"], reference=kitti_qa["reference"], trust=trust, gold_frames=GOLD)
+    expected = aggregate(qa_scene["subs"], reference=qa_scene["reference"], trust=trust, gold_frames=GOLD)
     assert data["consensus_gold"]["mean_iou"] == pytest.approx(expected.consensus_gold["mean_iou"], abs=1e-12)
 
 
 @pytest.mark.django_db
-def test_time_per_object_sources(kitti_qa):
+def test_time_per_object_sources(qa_scene):
     """One rule for the tool, QA and reports: the event timeline, else active_seconds, else timestamps."""
-    a = kitti_qa["assignments"]["alice"]
+    a = qa_scene["assignments"]["alice"]
     boxes = list(Box.objects.filter(assignment=a))
     n = len(boxes)
     t = annotation_time(a, boxes)
@@ -226,8 +249,8 @@ def test_time_per_object_sources(kitti_qa):
 
 
 @pytest.mark.django_db
-def test_idle_time_is_clipped(kitti_qa):
-    a = kitti_qa["assignments"]["bob"]
+def test_idle_time_is_clipped(qa_scene):
+    a = qa_scene["assignments"]["bob"]
     box = Box.objects.filter(assignment=a).first()
     AnnotationEvent.objects.filter(assignment=a).delete()
     for s in (0, 5, 3600 + 5, 3600 + 9):  # an hour's pause in the middle
@@ -237,26 +260,26 @@ def test_idle_time_is_clipped(kitti_qa):
 
 
 @pytest.mark.django_db
-def test_incomplete_task_is_not_queued(kitti_qa, django_capture_on_commit_callbacks):
+def test_incomplete_task_is_not_queued(qa_scene, django_capture_on_commit_callbacks):
     from tasks.qa_jobs import assignment_submitted, qa_sweep
 
-    task = kitti_qa["task"]
+    task = qa_scene["task"]
     extra = Assignment.objects.create(task=task, status=Assignment.Status.IN_PROGRESS)
     assert not is_complete(task)
     with django_capture_on_commit_callbacks(execute=True):
-        assert not assignment_submitted(kitti_qa["assignments"]["alice"])
+        assert not assignment_submitted(qa_scene["assignments"]["alice"])
     assert not QAReport.objects.exists()
     assert qa_sweep(task.scene.project_id) == {"reports": 0, "unchanged": 0}
     Assignment.objects.filter(pk=extra.pk).update(status=Assignment.Status.EXPIRED)
     with django_capture_on_commit_callbacks(execute=True):
-        assert assignment_submitted(kitti_qa["assignments"]["alice"])  # eager: runs in-process
+        assert assignment_submitted(qa_scene["assignments"]["alice"])  # eager: runs in-process
     assert QAReport.objects.filter(task=task).count() == 1
     assert qa_sweep(task.scene.project_id) == {"reports": 0, "unchanged": 1}
 
 
 @pytest.mark.django_db
-def test_qa_report_command_formats(kitti_qa, tmp_path, capsys):
-    task = kitti_qa["task"]
+def test_qa_report_command_formats(qa_scene, tmp_path, capsys):
+    task = qa_scene["task"]
     call_command("qa_report", "--project", "qa", "--format", "json", "--refresh")
     rep = json.loads(capsys.readouterr().out)
     assert QAReport.objects.filter(task=task).count() == 1
@@ -276,8 +299,8 @@ def test_qa_report_command_formats(kitti_qa, tmp_path, capsys):
 
 
 @pytest.mark.django_db
-def test_accept_consensus_takes_the_majority_boxes(kitti_qa):
-    run_task_qa(kitti_qa["task"].pk)
+def test_accept_consensus_takes_the_majority_boxes(qa_scene):
+    run_task_qa(qa_scene["task"].pk)
     report = QAReport.objects.get()
     n = accept_boxes(report)
     majority = [c for c in report.data["clusters"] if c["in_result"]]
@@ -287,18 +310,18 @@ def test_accept_consensus_takes_the_majority_boxes(kitti_qa):
 
 @pytest.mark.celery_worker
 @pytest.mark.django_db(transaction=True)
-def test_qa_job_on_a_real_worker(kitti_qa, media_dir, celery_worker_factory, client_app):
+def test_qa_job_on_a_real_worker(qa_scene, media_dir, celery_worker_factory, client_app):
     import tasks.jobs
     from tests.platform.fixtures import worker_database_url
 
     if not hasattr(tasks.jobs, "run_task_qa_job"):
         pytest.skip("tasks.jobs does not import tasks.qa_jobs yet: the worker would not know tasks.qa_task")
-    task = kitti_qa["task"]
+    task = qa_scene["task"]
     celery_worker_factory(env={"DATABASE_URL": worker_database_url(), "MEDIA_ROOT": str(media_dir)})
     first = client_app.signature("tasks.qa_task", args=(task.pk,)).apply_async().get(timeout=180)
     assert not first.get("skipped") and QAReport.objects.filter(task=task).count() == 1
     again = client_app.signature("tasks.qa_task", args=(task.pk,)).apply_async().get(timeout=180)
     assert again["skipped"] and again["report"] == first["report"]
-    expected = direct(kitti_qa)
-    a = Assignment.objects.get(pk=kitti_qa["assignments"]["carl"].pk)
+    expected = direct(qa_scene)
+    a = Assignment.objects.get(pk=qa_scene["assignments"]["carl"].pk)
     assert a.gold_iou == pytest.approx(expected.gold[str(a.pk)]["mean_iou"], abs=1e-12)

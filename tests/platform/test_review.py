@@ -22,7 +22,7 @@ from tasks.actions.frames import load_frame_points
 from tasks.actions.qa import run_task_qa
 from tasks.models import AnnotationTask, ConsensusBox, QAReport
 from tests.platform.fixtures import media_dir  # noqa: F401
-from tests.platform.test_qa import kitti_qa  # noqa: F401
+from tests.platform.test_qa import qa_scene  # noqa: F401
 
 urlpatterns = [
     path("", views.home, name="home"),  # the base template links it
@@ -34,10 +34,10 @@ pytestmark = [pytest.mark.django_db, pytest.mark.urls(__name__)]
 
 
 @pytest.fixture
-def reviewed(kitti_qa):
-    run_task_qa(kitti_qa["task"].pk)
-    kitti_qa["report"] = QAReport.objects.get(task=kitti_qa["task"])
-    return kitti_qa
+def reviewed(qa_scene):
+    run_task_qa(qa_scene["task"].pk)
+    qa_scene["report"] = QAReport.objects.get(task=qa_scene["task"])
+    return qa_scene
 
 
 def test_pages_need_staff_login(client, reviewed):
@@ -100,7 +100,8 @@ def test_points_endpoint_serves_the_payload(admin_client, reviewed):
     pts = decode_payload(res.content)
     ref = load_frame_points(frame)
     assert pts.shape == ref.shape
-    assert np.abs(pts[:, :3] - ref[:, :3]).max() <= 0.0025 + 1e-6
+    # half a 5 mm step, and float32 rounding of coordinates up to ~100 m
+    assert np.abs(pts[:, :3] - ref[:, :3]).max() <= 0.0025 + 1e-5
 
 
 def test_accept_fix_add_and_finish(admin_client, reviewed):
@@ -183,8 +184,8 @@ def test_project_report_page_and_downloads(admin_client, reviewed):
     assert admin_client.get(url, {"format": "pdf"}).status_code == 400
 
 
-def test_run_qa_button(admin_client, kitti_qa):
-    task = kitti_qa["task"]
+def test_run_qa_button(admin_client, qa_scene):
+    task = qa_scene["task"]
     res = admin_client.post(reverse("review:run_qa", args=[task.pk]), HTTP_ACCEPT="application/json")
     assert res.status_code == 200 and QAReport.objects.filter(task=task).count() == 1
     res = admin_client.post(reverse("review:run_qa", args=[task.pk]), HTTP_ACCEPT="application/json")
@@ -270,7 +271,8 @@ def _fix_by_dragging(page, box) -> list[float]:
 
     def screen(x, y):
         canvas = page.locator("#review-bev").bounding_box()
-        border = page.evaluate("[document.getElementById('review-bev').clientLeft, document.getElementById('review-bev').clientTop]")
+        border = page.evaluate("[document.getElementById('review-bev').clientLeft, "
+                               "document.getElementById('review-bev').clientTop]")
         sx, sy = page.evaluate(f"window.saneReview.toScreen({x}, {y})")
         return canvas["x"] + border[0] + sx, canvas["y"] + border[1] + sy
 
