@@ -11,8 +11,10 @@ from django.utils.html import format_html
 from sane.errors import InputError
 from sane.io import load_dataset
 from sane.synthetic import SyntheticConfig, make_scene
+from tasks.actions.experiments import apply_to_tasks
 from tasks.actions.importing import LABEL_MODES, import_scenes
 from tasks.actions.tasks import create_tasks_for_scene
+from tasks.admin_experiments import AssignmentForm, ExperimentInline
 from tasks.jobs import start_precompute
 from tasks.models import (
     AnnotationEvent,
@@ -46,8 +48,24 @@ class ImportForm(forms.Form):
 
 @admin.register(Project)
 class ProjectAdmin(admin.ModelAdmin):
-    list_display = ("name", "scene_count", "assignments_per_task", "gold_share", "reward_cents", "created_at")
+    list_display = ("name", "scene_count", "assignments_per_task", "experiment_summary", "gold_share",
+                    "reward_cents", "created_at")
     search_fields = ("name", "description")
+    inlines = [ExperimentInline]
+
+    @admin.display(description="experiment")
+    def experiment_summary(self, obj):
+        experiment = getattr(obj, "experiment", None)
+        if experiment is None:
+            return "-"
+        state = "" if experiment.active else " (off)"
+        return f"{', '.join(experiment.configurations)} x {experiment.assignments_per_configuration}{state}"
+
+    def save_related(self, request, form, formsets, change):
+        super().save_related(request, form, formsets, change)
+        changed = apply_to_tasks(form.instance)
+        if changed:
+            self.message_user(request, f"{changed} draft task(s) now want the experiment's number of assignments")
 
     @admin.display(description="scenes")
     def scene_count(self, obj):
@@ -145,8 +163,9 @@ class ReferenceBoxAdmin(ReadOnlyAdmin):
 
 class AssignmentInline(admin.TabularInline):
     model = Assignment
+    form = AssignmentForm
     extra = 0
-    fields = ("annotator", "user", "status", "started_at", "submitted_at")
+    fields = ("annotator", "user", "status", "tool_config", "started_at", "submitted_at")
     readonly_fields = ("started_at", "submitted_at")
 
 
@@ -164,6 +183,7 @@ class AssignmentAdmin(admin.ModelAdmin):
     list_filter = ("status", "tool_config", "task__scene__project")
     search_fields = ("annotator__label", "user__username", "token")
     readonly_fields = ("token",)
+    form = AssignmentForm
 
 
 @admin.register(Box)

@@ -11,9 +11,12 @@ import uuid
 
 import numpy as np
 from django.conf import settings
+from django.core.exceptions import ValidationError
 from django.db import models
 
+from sane.errors import InputError
 from sane.scene import KITTI_CLASSES
+from tasks.configurations import CONFIGURATIONS, DEFAULT_CONFIGURATION, clean_configuration_list
 
 
 def default_ontology() -> list[str]:
@@ -64,6 +67,36 @@ class Project(models.Model):
 
     def __str__(self) -> str:
         return self.name
+
+
+class Experiment(models.Model):
+    """A balanced design over tool configurations (the paper's Table 2): every task of the project is
+    annotated under each configuration by different workers, and each worker meets the configurations
+    equally often in a rotating order (a Latin square: ``tasks.actions.experiments``)."""
+
+    project = models.OneToOneField(Project, on_delete=models.CASCADE, related_name="experiment")
+    configurations = models.JSONField(default=list, help_text="the tool configurations compared, in order")
+    assignments_per_configuration = models.PositiveSmallIntegerField(
+        default=1, help_text="assignments of each task under each configuration (by different workers)")
+    active = models.BooleanField(default=True, help_text=f"off: new assignments get {DEFAULT_CONFIGURATION}")
+    description = models.TextField(blank=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    def __str__(self) -> str:
+        return f"experiment of {self.project}: {', '.join(self.configurations or [])}"
+
+    def clean(self):
+        try:
+            self.configurations = clean_configuration_list(self.configurations)
+        except InputError as exc:
+            raise ValidationError({"configurations": exc.reason}) from None
+        if self.assignments_per_configuration < 1:
+            raise ValidationError({"assignments_per_configuration": "at least one assignment per configuration"})
+
+    @property
+    def assignments_wanted(self) -> int:
+        """Assignments each task needs: configurations x assignments per configuration."""
+        return len(self.configurations or []) * int(self.assignments_per_configuration)
 
 
 class Scene(models.Model):
@@ -214,6 +247,8 @@ class Annotator(models.Model):
     trust = models.FloatField(default=0.5, help_text="0..1: weight of this annotator's boxes in the consensus")
     blocked = models.BooleanField(default=False, help_text="may not open or change any assignment")
     blocked_reason = models.CharField(max_length=500, blank=True)
+    simulated = models.BooleanField(default=False, help_text="a program, not a person (simulate_annotators): "
+                                                             "marked as simulated in the reports")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
@@ -245,7 +280,9 @@ class Assignment(models.Model):
                              related_name="assignments", help_text="staff annotator (instead of a crowd annotator)")
     token = models.CharField(max_length=64, unique=True, default=new_token)
     status = models.CharField(max_length=20, choices=Status.choices, default=Status.ASSIGNED)
-    tool_config = models.CharField(max_length=50, default="all", help_text="tool features enabled (for Table 1)")
+    # no choices: older values (all, manual, feature lists) stay valid, read by tasks.configurations
+    tool_config = models.CharField(max_length=50, default=DEFAULT_CONFIGURATION, help_text=(
+        f"the tool configuration ({', '.join(CONFIGURATIONS)}): what the tool enables; a row of Tables 1 and 2"))
     created_at = models.DateTimeField(auto_now_add=True)
     started_at = models.DateTimeField(null=True, blank=True)
     submitted_at = models.DateTimeField(null=True, blank=True)

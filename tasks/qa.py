@@ -12,6 +12,7 @@ import hashlib
 import json
 
 from sane.qa import QA_VERSION, Annotation, QAParams, QAResult, aggregate, quality
+from tasks.effort import actions_per_object
 from tasks.models import AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox
 from tasks.timing import annotation_time
 
@@ -142,6 +143,7 @@ def compute(task: AnnotationTask, assignments=None) -> dict:
             "label": worker_label(a), "group": group_of(a), "tool_config": a.tool_config,
             "status": a.status, "trust": trust[w],
             "time": annotation_time(a, boxes[w]),
+            "actions": actions_per_object(a, boxes[w]),
             "quality": _quality(result, w),
         }
     data["assignments"] = info

@@ -14,7 +14,7 @@ from __future__ import annotations
 from django.template.loader import render_to_string
 
 from tasks.report_plots import iou_histogram, worker_agreement
-from tasks.report_tables import CONSENSUS, pct, secs, setting_names, table_rows
+from tasks.report_tables import CONSENSUS, TABLE2_MEASURES, pct, secs, setting_names, table_rows
 
 BODY_TEMPLATE = "review/_report_body.html"
 DOCUMENT_TEMPLATE = "review/report_document.html"
@@ -23,11 +23,28 @@ TABLE1_HEAD = ["Setting", "Time (s)", "Mean IoU (%)", "STD IoU (%)", "Recall (%)
                "Agreement IoU (%)", "Agreement recall (%)"]
 WORKERS_HEAD = ["Rank", "Worker", "Group", "Assignments", "Objects", "Time (s)", "Agreement IoU (%)",
                 "Agreement STD (%)", "Agreement recall (%)", "Gold IoU (%)", "Gold STD (%)", "Gold recall (%)",
-                "Trust", "ID switches"]
+                "Trust", "ID switches", "Actions / object", "Simulated"]
+TABLE2_HEAD = ["Setting", "Time (s)", "Mean IoU (%)", "STD IoU (%)", "Recall (%)", "Actions / object",
+               "Speed-up, time (x)", "Speed-up, actions (x)", "Scored against", "Workers (simulated)", "Objects"]
+TABLE2_CAPTION = ("Table 2. Tool configurations by worker group: each figure with its 95 % bootstrap interval "
+                  "[low, high]; speed-up over the same group's baseline")
 
 
 def _cells(row: list) -> list[str]:
     return [str(v) for v in row]
+
+
+def _with_interval(r: dict, key: str, cell) -> str:
+    ci = r.get(f"{key}_ci")
+    value = cell(r.get(key))
+    return value if ci is None else f"{value} [{cell(ci[0])}, {cell(ci[1])}]"
+
+
+def table2_rows(report: dict) -> list[list[str]]:
+    cells = {key: cell for key, _, _, cell in TABLE2_MEASURES}
+    return [[r["setting"]] + [_with_interval(r, key, cells[key]) for key, *_ in TABLE2_MEASURES]
+            + [r["basis"] or "-", f"{r['workers']} ({r['simulated_workers']})", str(r["objects"])]
+            for r in report.get("table2", [])]
 
 
 def report_title(report: dict) -> str:
@@ -54,6 +71,8 @@ def report_context(report: dict) -> dict:
         "task_count": len(report["tasks"]),
         "table1": {"caption": "Table 1. Accuracy and efficiency by tool configuration and worker group",
                    "cls": "table1", "head": TABLE1_HEAD, "rows": table1},
+        "table2": {"caption": TABLE2_CAPTION, "cls": "table2", "head": TABLE2_HEAD, "rows": table2_rows(report),
+                   "note": _table2_note(report)},
         "table3": {"caption": "Table 3. Accuracy and efficiency per scene", "cls": "table3",
                    "head": ["Scene"] + [f"Mean IoU (%) {n}" for n in names] + [f"Time (s) {n}" for n in timed],
                    "rows": table3},
@@ -62,6 +81,15 @@ def report_context(report: dict) -> dict:
         "histogram": iou_histogram(series) if any(series.values()) else None,
         "agreement": worker_agreement(report["workers"]),
     }
+
+
+def _table2_note(report: dict) -> str:
+    b = report.get("table2_bootstrap") or {}
+    if not b:
+        return ""
+    return (f"Intervals: {b['resamples']} bootstrap resamples (seed {b['seed']}) over objects for IoU, STD and "
+            f"recall, over assignments for time and actions per object. Actions: the annotator's actions that "
+            f"created or changed a box (key presses, drags, clicks, drawn boxes, accepted proposals, carries).")
 
 
 def to_html_fragment(report: dict) -> str:

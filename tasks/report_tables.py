@@ -10,8 +10,11 @@ import csv
 import io
 import json
 
+from tasks.configurations import configuration_order
+
 CONSENSUS = "consensus"
-TABLES = ("table1", "table3", "workers", "tasks")
+# table2 comes last so the sections that were there before keep their place in the CSV
+TABLES = ("table1", "table3", "workers", "tasks", "table2")
 
 
 def pct(v) -> str:
@@ -26,9 +29,41 @@ def setting_name(tool_config: str, group: str) -> str:
     return f"{tool_config} ({group})"
 
 
+def setting_order(name: str) -> tuple:
+    """Sort key of a setting "configuration (group)": the configurations in the paper's order, then the
+    group; the consensus last."""
+    if name == CONSENSUS:
+        return (1, (), "")
+    configuration, _, group = name.rpartition(" (")
+    return (0, configuration_order(configuration), group)
+
+
 def setting_names(report: dict) -> list[str]:
     """Every setting that has a Table 3 column, in order."""
-    return sorted({n for row in report["table3"] for n in row["settings"]})
+    return sorted({n for row in report["table3"] for n in row["settings"]}, key=setting_order)
+
+
+def ratio(v) -> str:
+    """A ratio (actions per object, a speed-up) with two decimals."""
+    return "-" if v is None else f"{v:.2f}"
+
+
+def _bounds(ci, cell) -> list[str]:
+    return [cell(None), cell(None)] if ci is None else [cell(ci[0]), cell(ci[1])]
+
+
+TABLE2_MEASURES = (("time_per_object", "time", "s", secs), ("mean_iou", "mean_iou", "pct", pct),
+                   ("std_iou", "std_iou", "pct", pct), ("recall", "recall", "pct", pct),
+                   ("actions_per_object", "actions_per_object", "", ratio), ("speedup_time", "speedup_time", "", ratio),
+                   ("speedup_actions", "speedup_actions", "", ratio))
+
+
+def table2_cells(r: dict) -> list:
+    """A Table 2 row's measures: value, lower and upper bound of each (``TABLE2_MEASURES``)."""
+    out = []
+    for key, _, _, cell in TABLE2_MEASURES:
+        out += [cell(r.get(key)), *_bounds(r.get(f"{key}_ci"), cell)]
+    return out
 
 
 def table_rows(report: dict, name: str) -> tuple[list[str], list[list]]:
@@ -55,7 +90,7 @@ def table_rows(report: dict, name: str) -> tuple[list[str], list[list]]:
     if name == "workers":
         head = ["rank", "worker", "group", "assignments", "objects", "time_s", "agreement_iou_pct",
                 "agreement_std_pct", "agreement_recall_pct", "gold_iou_pct", "gold_std_pct", "gold_recall_pct",
-                "trust", "id_switches"]
+                "trust", "id_switches", "actions_per_object", "simulated"]
         rows = []
         for r in report["workers"]:
             a, g = r.get("agreement") or {}, r.get("gold") or {}
@@ -63,7 +98,17 @@ def table_rows(report: dict, name: str) -> tuple[list[str], list[list]]:
                          pct(a.get("mean_iou")), pct(a.get("std_iou")), pct(a.get("recall_50")),
                          pct(g.get("mean_iou")), pct(g.get("std_iou")), pct(g.get("recall_50")),
                          "-" if r["trust"] is None else f"{r['trust']:.3f}",
-                         r["tracks"].get("agreement_tracks", {}).get("id_switches", 0)])
+                         r["tracks"].get("agreement_tracks", {}).get("id_switches", 0),
+                         ratio(r.get("actions_per_object")), "yes" if r.get("simulated") else "no"])
+        return head, rows
+    if name == "table2":
+        head = ["setting", "configuration", "group", "assignments", "workers", "simulated_workers", "objects",
+                "basis"]
+        for _, label, unit, _ in TABLE2_MEASURES:
+            suffix = f"_{unit}" if unit else ""
+            head += [f"{label}{suffix}", f"{label}_lo{suffix}", f"{label}_hi{suffix}"]
+        rows = [[r["setting"], r["configuration"], r["group"], r["assignments"], r["workers"], r["simulated_workers"],
+                 r["objects"], r["basis"], *table2_cells(r)] for r in report.get("table2", [])]
         return head, rows
     if name == "tasks":
         head = ["task", "scene", "frame_start", "frame_end", "status", "workers", "clusters", "result_boxes",

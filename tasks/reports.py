@@ -7,7 +7,12 @@ is the group's seconds over its objects. "Gold" figures compare workers with the
 of gold frames; "agreement" figures compare them with the consensus.
 
 Table 1 rows are tool configurations by worker group (crowd / skilled), plus the consensus;
-Table 3 rows are scenes with the mean IoU and time of each setting.
+Table 2 (``tasks.report_table2``) gives the same settings with actions per object, 95 % bootstrap
+intervals and the speed-up over the baseline; Table 3 rows are scenes with the mean IoU and time of
+each setting. A setting is "configuration (group)", the configuration read by
+``tasks.configurations.configuration_name`` (so an older ``all`` is ``full``), in the paper's order
+(baseline, oneclick, motion, guided, full, then any other value). Simulated annotators
+(``Annotator.simulated``) are marked in the workers table and counted in Table 2.
 
 This module computes the report as plain data (``build_report``); ``tasks.report_tables`` writes
 it as CSV and JSON, ``tasks.report_html`` renders it through Django templates (the page, the
@@ -20,11 +25,13 @@ from django.utils import timezone
 
 from sane.metrics import summarize_ious
 from sane.qa import quality
+from tasks.configurations import configuration_name
 from tasks.models import AnnotationTask, Annotator, Project
 from tasks.qa import latest_report
 from tasks.report_html import to_html, to_html_fragment
 from tasks.report_plots import PALETTE, iou_histogram_svg, worker_agreement_svg
-from tasks.report_tables import CONSENSUS, TABLES, setting_name, table_rows, to_csv, to_json
+from tasks.report_table2 import build_table2
+from tasks.report_tables import CONSENSUS, TABLES, setting_name, setting_order, table_rows, to_csv, to_json
 
 __all__ = ["CONSENSUS", "FORMATS", "PALETTE", "TABLES", "build_report", "iou_histogram_svg", "render",
            "setting_name", "table_rows", "to_csv", "to_html", "to_html_fragment", "to_json", "worker_agreement_svg"]
@@ -45,7 +52,8 @@ def _entries(project: Project, scene=None):
 
 
 class _Pool:
-    """IoUs, seconds and objects pooled over assignments."""
+    """IoUs, seconds, actions and objects pooled over assignments (and kept per assignment, for the
+    bootstrap of Table 2)."""
 
     def __init__(self):
         self.gold: list[float] = []
@@ -55,6 +63,8 @@ class _Pool:
         self.objects = 0
         self.assignments = 0
         self.people: set = set()
+        self.time_pairs: list[tuple[float, int]] = []  # (seconds, objects) of each timed assignment
+        self.action_pairs: list[tuple[int, int]] = []  # (actions, objects) of each assignment with actions
 
     def add(self, data: dict, w: str, info: dict) -> None:
         gold = (data.get("gold") or {}).get(w)
@@ -66,6 +76,10 @@ class _Pool:
         if t.get("seconds") is not None and t.get("objects"):
             self.seconds += float(t["seconds"])
             self.timed_objects += int(t["objects"])
+            self.time_pairs.append((float(t["seconds"]), int(t["objects"])))
+        a = info.get("actions") or {}
+        if a.get("actions"):  # reports stored before issue 14 have none; see tasks.report_table2
+            self.action_pairs.append((int(a["actions"]), int(a.get("objects") or 0)))
         self.assignments += 1
         self.people.add(info.get("person"))
 
@@ -81,6 +95,10 @@ class _Pool:
             "agreement": agree if agree["objects"] else None,
             "gold_ious": [float(v) for v in self.gold],
         }
+
+    def actions_per_object(self) -> float | None:
+        objects = sum(o for _, o in self.action_pairs)
+        return sum(a for a, _ in self.action_pairs) / objects if objects else None
 
 
 def build_report(project: Project, scene=None) -> dict:
@@ -105,7 +123,7 @@ def build_report(project: Project, scene=None) -> dict:
                       "clusters": len(clusters), "result_boxes": sum(bool(c.get("in_result")) for c in clusters),
                       "accepted": report.boxes.filter(accepted=True).count()})
         for w, info in (data.get("assignments") or {}).items():
-            name = setting_name(info.get("tool_config", "?"), info.get("group", "?"))
+            name = setting_name(configuration_name(info.get("tool_config", "?")), info.get("group", "?"))
             settings.setdefault(name, _Pool()).add(data, w, info)
             scenes.setdefault(sname, {}).setdefault(name, _Pool()).add(data, w, info)
             person = info.get("person") or w
@@ -122,7 +140,7 @@ def build_report(project: Project, scene=None) -> dict:
                         acc[k] = acc.get(k, 0) + int(v)
 
     table1 = []
-    for name in sorted(settings):
+    for name in sorted(settings, key=setting_order):
         pool = settings[name]
         tool_config, group = name.rsplit(" (", 1)
         table1.append({"setting": name, "tool_config": tool_config, "group": group.rstrip(")"),
@@ -137,7 +155,7 @@ def build_report(project: Project, scene=None) -> dict:
     table3 = []
     for sname in sorted(scenes):
         row = {"scene": sname, "settings": {}}
-        for name, pool in sorted(scenes[sname].items()):
+        for name, pool in sorted(scenes[sname].items(), key=lambda item: setting_order(item[0])):
             f = _row_figures(pool.figures())
             row["settings"][name] = {"mean_iou": f["mean_iou"], "std_iou": f["std_iou"], "recall": f["recall"],
                                      "time_per_object": f["time_per_object"], "basis": f["basis"]}
@@ -150,6 +168,8 @@ def build_report(project: Project, scene=None) -> dict:
 
     for person, trust in _current_trust(people).items():
         people[person]["trust"] = trust  # the person's trust now, after every task
+    simulated = _simulated(people)
+    table2, bootstrap = build_table2(settings, lambda pool: _row_figures(pool.figures()), setting_order, simulated)
     workers = []
     for person, p in people.items():
         f = p["pool"].figures()
@@ -157,14 +177,16 @@ def build_report(project: Project, scene=None) -> dict:
         workers.append({"person": person, "label": p["label"], "group": p["group"], "assignments": f["assignments"],
                         "objects": f["objects"], "time_per_object": f["time_per_object"],
                         "agreement": f["agreement"], "gold": f["gold"], "trust": p["trust"],
-                        "tracks": p["tracks"], "quality": q})
+                        "tracks": p["tracks"], "quality": q,
+                        "actions_per_object": p["pool"].actions_per_object(), "simulated": person in simulated})
     workers.sort(key=lambda r: (r["quality"] is None, -(r["quality"] or 0.0), r["label"]))
     for rank, r in enumerate(workers, 1):
         r["rank"] = rank
 
     return {"project": project.name, "scene": None if scene is None else scene.name,
             "generated_at": timezone.now().isoformat(), "tasks": tasks,
-            "table1": table1, "table3": table3, "workers": workers}
+            "table1": table1, "table3": table3, "workers": workers, "table2": table2,
+            "table2_bootstrap": bootstrap}
 
 
 def _current_trust(people: dict) -> dict:
@@ -174,6 +196,14 @@ def _current_trust(people: dict) -> dict:
     if not ids:
         return {}
     return {ids[pk]: trust for pk, trust in Annotator.objects.filter(pk__in=list(ids)).values_list("pk", "trust")}
+
+
+def _simulated(people: dict) -> set:
+    """Person keys of the report's simulated annotators (staff users are people)."""
+    ids = {int(k.split(":")[1]): k for k in people if k.startswith("annotator:")}
+    if not ids:
+        return set()
+    return {ids[pk] for pk in Annotator.objects.filter(pk__in=list(ids), simulated=True).values_list("pk", flat=True)}
 
 
 def _row_figures(f: dict) -> dict:

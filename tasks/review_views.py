@@ -20,6 +20,7 @@ from sane.errors import InputError
 from tasks import qa
 from tasks.actions import qa as qa_actions
 from tasks.actions.frames import ensure_payload
+from tasks.configurations import configuration_name
 from tasks.models import AnnotationTask, Annotator, Box, ConsensusBox, Frame, Project, ReferenceBox
 from tasks.reports import FORMATS, build_report, to_html_fragment
 from tasks.reports import render as render_report
@@ -118,7 +119,8 @@ def _worker_rows(report, task: AnnotationTask) -> list[dict]:
         agree = (data.get("agreement") or {}).get(w) or {}
         gold = (data.get("gold") or {}).get(w) or {}
         out.append({"key": w, "label": info.get("label", w), "colour": WORKER_COLOURS[n % len(WORKER_COLOURS)],
-                    "group": info.get("group"), "tool_config": info.get("tool_config"),
+                    "group": info.get("group"),
+                    "tool_config": configuration_name(info.get("tool_config") or ""),
                     "agreement": agree, "gold": gold, "time": info.get("time") or {},
                     "trust": trust.get(info.get("annotator")),
                     "tracks": ((data.get("agreement_tracks") or {}).get(w) or {})})

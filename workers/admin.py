@@ -14,7 +14,7 @@ from django.shortcuts import redirect, render
 from django.urls import path, reverse
 from django.utils.html import format_html
 
-from tasks.actions.annotators import set_blocked
+from tasks.actions.annotators import set_blocked, set_simulated
 from tasks.models import Project
 from workers import conf
 from workers.actions import decisions
@@ -243,12 +243,12 @@ def _fmt(value):
 
 @admin.register(Worker)
 class WorkerAdmin(admin.ModelAdmin):
-    list_display = ("__str__", "backend", "external_id", "trust", "blocked", "n_assignments", "n_submitted",
-                    "n_approved", "n_rejected", "agreement", "gold", "recall", "paid", "last_seen_at")
-    list_filter = ("backend", "annotator__blocked")
+    list_display = ("__str__", "backend", "external_id", "trust", "blocked", "simulated", "n_assignments",
+                    "n_submitted", "n_approved", "n_rejected", "agreement", "gold", "recall", "paid", "last_seen_at")
+    list_filter = ("backend", "annotator__blocked", "annotator__simulated")
     search_fields = ("external_id", "display_name")
     readonly_fields = ("backend", "external_id", "created_at", "last_seen_at")
-    actions = ["block", "unblock"]
+    actions = ["block", "unblock", "mark_simulated", "mark_people"]
 
     def get_queryset(self, request):
         paid = Payment.objects.filter(worker=OuterRef("pk"), status=Payment.Status.SENT).values("worker") \
@@ -263,6 +263,10 @@ class WorkerAdmin(admin.ModelAdmin):
     @admin.display(description="blocked", boolean=True, ordering="annotator__blocked")
     def blocked(self, obj):
         return obj.annotator.blocked
+
+    @admin.display(description="simulated", boolean=True, ordering="annotator__simulated")
+    def simulated(self, obj):
+        return obj.annotator.simulated
 
     @admin.display(description="assignments", ordering="n_assignments")
     def n_assignments(self, obj):
@@ -304,6 +308,14 @@ class WorkerAdmin(admin.ModelAdmin):
     @admin.action(description="Unblock selected workers")
     def unblock(self, request, queryset):
         set_blocked(queryset.values_list("annotator_id", flat=True), False)
+
+    @admin.action(description="Mark selected workers as simulated (programs, marked in the reports)")
+    def mark_simulated(self, request, queryset):
+        set_simulated(queryset.values_list("annotator_id", flat=True), True)
+
+    @admin.action(description="Mark selected workers as people (not simulated)")
+    def mark_people(self, request, queryset):
+        set_simulated(queryset.values_list("annotator_id", flat=True), False)
 
 
 @admin.register(Payment)

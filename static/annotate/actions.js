@@ -1,9 +1,12 @@
 // What each action of the hotkey table does: one handler per action name. The table in hotkeys.js
 // stays the single list of actions and keys (it drives the key handler and the help overlay);
 // this module fails to load when an action there has no handler here, or a handler no keys.
+// An action whose feature the assignment's tool configuration lacks does nothing but say so.
+// Every key press that changes a box records one "action" event (app.action), even when the sync
+// queue saves several presses as one write.
 
 import { fromBox, wrapYaw } from "../common/geometry.js";
-import { actionFor, HOTKEYS } from "./hotkeys.js";
+import { actionFor, featureOf, HOTKEYS } from "./hotkeys.js";
 import { $, closeOverlays, keyOverlayOpen, openHelp, openOverlay, toast } from "./ui.js";
 
 const STEP = 0.05; // metres per key press
@@ -40,17 +43,17 @@ export const ACTIONS = {
   // Edit
   move: onSelected((app, sel, [dx, dy, dz]) => {
     const [x, y, z] = fromBox(sel.box, dx * STEP, dy * STEP, dz * STEP);
-    app.edit(sel.uid, { box: [x, y, z, ...sel.box.slice(3)] }, "move", `key:${sel.uid}`);
+    if (app.edit(sel.uid, { box: [x, y, z, ...sel.box.slice(3)] }, "move", `key:${sel.uid}`)) app.action("key", sel.uid, { op: "move" });
   }),
   rotate: onSelected((app, sel, turns) => {
     const b = sel.box.slice();
     b[6] = wrapYaw(b[6] + turns * TURN);
-    app.edit(sel.uid, { box: b }, "rotate", `key:${sel.uid}`);
+    if (app.edit(sel.uid, { box: b }, "rotate", `key:${sel.uid}`)) app.action("key", sel.uid, { op: "rotate" });
   }),
   resize: onSelected((app, sel, grow) => {
     const b = sel.box.slice();
     for (let k = 0; k < 3; k++) b[3 + k] = Math.max(0.1, b[3 + k] + grow[k] * STEP);
-    app.edit(sel.uid, { box: b }, "resize", `key:${sel.uid}`);
+    if (app.edit(sel.uid, { box: b }, "resize", `key:${sel.uid}`)) app.action("key", sel.uid, { op: "resize" });
   }),
   refit: (app) => app.tools.serverFit("refit"),
   height: (app) => app.tools.serverFit("height"),
@@ -58,13 +61,15 @@ export const ACTIONS = {
     const name = app.ontology[k];
     if (!name) return;
     app.lastClass = name;
-    app.edit(sel.uid, { class_name: name }, `class ${name}`);
+    if (app.edit(sel.uid, { class_name: name }, `class ${name}`)) app.action("class", sel.uid, { class_name: name });
   }),
   editTrack: onSelected(() => { $("sel-track").focus(); $("sel-track").select(); }),
-  lock: onSelected((app, sel) => app.edit(sel.uid, { locked: !sel.locked }, sel.locked ? "unlock" : "lock")),
+  lock: onSelected((app, sel) => {
+    if (app.edit(sel.uid, { locked: !sel.locked }, sel.locked ? "unlock" : "lock")) app.action("key", sel.uid, { op: "lock" });
+  }),
   delete: onSelected((app, sel) => {
     if (sel.locked) { toast("This box is locked: press L to unlock it first."); return; }
-    app.edit(sel.uid, { deleted: true }, `delete ${sel.class_name} #${sel.track_id}`);
+    if (app.edit(sel.uid, { deleted: true }, `delete ${sel.class_name} #${sel.track_id}`)) app.action("key", sel.uid, { op: "delete" });
     app.select(null);
   }),
   // Frames
@@ -79,7 +84,7 @@ export const ACTIONS = {
   pointSize: (app, step) => app.settingsPanel.change({ point_size: Math.min(8, Math.max(0.5, app.settings.point_size + step * 0.5)) }),
   toggleProposals: (app) => app.settingsPanel.change({ show_proposals: !app.settings.show_proposals }),
   settings: () => openOverlay("settings"),
-  help: () => openHelp(),
+  help: (app) => openHelp(app.features),
   // Finish
   submit: (app) => app.submitFlow.open(),
 };
@@ -88,9 +93,14 @@ const tabled = new Set(HOTKEYS.map((h) => h.action));
 const missing = [...tabled].filter((a) => !(a in ACTIONS)), unkeyed = Object.keys(ACTIONS).filter((a) => !tabled.has(a));
 if (missing.length || unkeyed.length) throw new Error(`hotkeys.js and actions.js disagree: no handler for [${missing}], no keys for [${unkeyed}]`);
 
+const FEATURE_TEXT = { oneclick: "One-click (and re-fit, height)", proposals: "Proposals" };
+
 export function runAction(app, action, arg) {
   const handler = ACTIONS[action];
-  if (handler) handler(app, arg);
+  if (!handler) return;
+  const feature = featureOf(action);
+  if (feature && !app.features.has(feature)) { toast(`${FEATURE_TEXT[feature] || feature}: not part of this task.`); return; }
+  handler(app, arg);
 }
 
 // Toolbar and sidebar buttons that run an action of the table.
@@ -133,6 +143,7 @@ export class Keys {
     if (e.key.toLowerCase() === "c" && !e.ctrlKey && !e.metaKey && !e.altKey) {
       e.preventDefault();
       if (e.repeat) return;
+      if (!app.features.has("oneclick")) { app.run("modeOneClick"); return; } // says it is not part of this task
       if (app.mode !== "oneclick") { this.modeBeforeC = app.mode; app.setMode("oneclick"); this.cHeld = true; this.cHeldUsed = false; }
       else app.setMode("select");
       return;

@@ -11,7 +11,13 @@
 //   ui.js         busy line, toasts, overlays, the help
 //
 // Every change of a box goes through write(): the local store shows it at once, the sync queue
-// saves it (versioned, retried, kept across a tab close), and the history can undo it.
+// saves it (versioned, retried, kept across a tab close), and the history can undo it. Every user
+// action that creates or changes a box also records one "action" event (action()): the reports'
+// actions per object.
+//
+// The assignment's tool configuration (info.features, info.trackers) decides what the page offers:
+// an element with data-feature="x" shows only where feature x is enabled, one with data-without="x"
+// only where it is not.
 
 import { ApiError, Api } from "../common/api.js";
 import { wrapYaw } from "../common/geometry.js";
@@ -41,6 +47,8 @@ export class App {
     this.previews = new Map(); // uid -> box while dragging
     this.readOnly = false;
     this.lastClass = null;
+    this.features = new Set(); // the configuration's features and trackers, once the assignment is loaded
+    this.trackers = ["copy"];
     this.metrics = { payload_bytes: {}, first_render_ms: null, oneclick_ms: [], oneclick_fetch_ms: [], oneclick_wait_ms: [],
                      oneclick_server_ms: [] };
     this.frames = new Frames(this);
@@ -73,6 +81,9 @@ export class App {
     this.bindUi();
     this.info = await this.retrying(() => this.api.get(""));
     this.features = new Set(this.info.features);
+    this.trackers = this.info.trackers || ["copy"];
+    for (const el of document.querySelectorAll("[data-feature]")) el.hidden = !this.features.has(el.dataset.feature);
+    for (const el of document.querySelectorAll("[data-without]")) el.hidden = this.features.has(el.dataset.without);
     this.settings = { ...this.info.settings };
     this.ontology = this.info.ontology;
     this.lastClass = this.ontology.includes("Car") ? "Car" : this.ontology[0];
@@ -90,7 +101,7 @@ export class App {
     await this.frames.show(this.info.last_frame ?? this.info.frame_start);
     await this.viewer.nextRender();
     this.metrics.first_render_ms = performance.now();
-    if (!localStorage.getItem("sane:help-seen")) { openHelp(); localStorage.setItem("sane:help-seen", "1"); }
+    if (!localStorage.getItem("sane:help-seen")) { openHelp(this.features); localStorage.setItem("sane:help-seen", "1"); }
     this.resolveReady(this.metrics);
     this.sync.flush();
   }
@@ -134,6 +145,13 @@ export class App {
 
   // An action of the hotkey table (actions.js), from a key, a button or a test.
   run(action, arg) { runAction(this, action, arg); }
+
+  // One user action that created or changed a box: what ("key", "drag", "click", "draw", "accept",
+  // "carry", "class"), the box's uid (null for several) and details. Each key press counts, also
+  // when the sync queue saves several as one write.
+  action(what, uid, data = {}) {
+    this.sync.addEvent("action", { frame: this.frame, box: uid || null, data: { what, ...data } });
+  }
 
   // --- boxes ---------------------------------------------------------------------------------
 
@@ -182,21 +200,22 @@ export class App {
   }
 
   edit(uid, changes, label, mergeKey = null) {
-    if (!this.writable()) return;
+    if (!this.writable()) return false;
     const cur = this.store.get(uid);
-    if (!cur) return;
+    if (!cur) return false;
     if (cur.locked && !("locked" in changes && changes.locked === false)) {
       toast("This box is locked: press L to unlock it first.");
-      return;
+      return false;
     }
     const before = stateOf(cur);
     const after = { ...before, ...changes };
     if (after.box) after.box = after.box.slice();
     after.box[6] = wrapYaw(after.box[6]);
-    if (sameState(before, after)) return;
+    if (sameState(before, after)) return false;
     this.write(uid, after);
     this.history.push(label, [{ uid, before, after }], mergeKey);
     this.refresh();
+    return true; // changed (the caller records the user's action)
   }
 
   previewBox(uid, box) {
@@ -206,8 +225,9 @@ export class App {
 
   commitGeometry(uid, box, label) {
     this.previews.delete(uid);
-    this.edit(uid, { box }, label);
+    const changed = this.edit(uid, { box }, label);
     this.refresh(); // also when the edit was refused: the preview goes away
+    return changed;
   }
 
   select(uid) {
@@ -225,7 +245,7 @@ export class App {
     this.viewer.highlight(inside);
     this.sidebar.render(boxes, sel, inside.length);
     this.proposals.render();
-    $("hint-line").textContent = hintLine(this.mode, !!sel);
+    $("hint-line").textContent = hintLine(this.mode, !!sel, this.features);
     $("btn-undo").disabled = !this.history.canUndo();
     $("btn-redo").disabled = !this.history.canRedo();
   }
@@ -236,7 +256,7 @@ export class App {
     for (const b of document.querySelectorAll("[data-mode]")) b.classList.toggle("active", b.dataset.mode === mode);
     $("view-bev").style.cursor = mode === "draw" ? "crosshair" : mode === "oneclick" ? "cell" : "";
     $("view-main").style.cursor = mode === "oneclick" ? "cell" : "";
-    $("hint-line").textContent = hintLine(mode, !!this.selected());
+    $("hint-line").textContent = hintLine(mode, !!this.selected(), this.features);
   }
 
   // --- undo / redo ---------------------------------------------------------------------------
@@ -246,6 +266,7 @@ export class App {
     const e = this.history.popUndo();
     if (!e) { toast("Nothing to undo."); return; }
     for (const c of [...e.changes].reverse()) this.write(c.uid, c.before || { ...c.after, deleted: true });
+    this.action("key", e.changes.length === 1 ? e.changes[0].uid : null, { op: "undo", boxes: e.changes.length });
     this.afterHistory(e, "Undone");
   }
 
@@ -254,6 +275,7 @@ export class App {
     const e = this.history.popRedo();
     if (!e) { toast("Nothing to redo."); return; }
     for (const c of e.changes) this.write(c.uid, c.after);
+    this.action("key", e.changes.length === 1 ? e.changes[0].uid : null, { op: "redo", boxes: e.changes.length });
     this.afterHistory(e, "Redone");
   }
 

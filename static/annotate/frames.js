@@ -107,11 +107,12 @@ export class Frames {
     await this.carry(from, carry, obstacles, hereByTrack, `carry ${carry.length} box(es) again`);
   }
 
-  // Track `boxes` from frame `from` to the next one (the server's tracker); a box of `replace`
-  // (track id -> box there) is moved, any other track gets a new box. One undo step.
+  // Track `boxes` from frame `from` to the next one (the server's tracker, one the configuration
+  // allows); a box of `replace` (track id -> box there) is moved, any other track gets a new box.
+  // One undo step, one "carry" action.
   async carry(from, boxes, obstacles, replace, label) {
     const app = this.app;
-    const method = app.features.has("tracking") ? app.settings.tracker : "copy";
+    const method = app.trackers.includes(app.settings.tracker) ? app.settings.tracker : "copy";
     busy(`Carrying ${boxes.length} box(es) (${method})…`);
     let res;
     try {
@@ -138,6 +139,7 @@ export class Frames {
       }
     }
     app.writeAll(label, changes);
+    if (changes.length) app.action("carry", changes.length === 1 ? changes[0].uid : null, { method, boxes: changes.length });
     app.refresh();
   }
 

@@ -1,12 +1,14 @@
 // Every action of the tool with its keys: the one table both the key handler and the help overlay use,
-// so the help can never miss a key.
+// so the help can never miss a key. An action with a `feature` exists only where the assignment's tool
+// configuration enables that feature (the server's `features`): the help, the hint line and the key
+// handler leave it out elsewhere.
 
 export const HOTKEYS = [
-  { group: "Create", keys: ["C"], action: "modeOneClick", text: "One-click mode: click a point of an object to get its box (or hold C and click)" },
+  { group: "Create", keys: ["C"], action: "modeOneClick", feature: "oneclick", text: "One-click mode: click a point of an object to get its box (or hold C and click)" },
   { group: "Create", keys: ["B"], action: "modeDraw", text: "Draw mode: drag a rectangle in the bird's-eye view" },
   { group: "Create", keys: ["V"], action: "modeSelect", text: "Select mode: click a box to select it, drag it in any 2D view" },
-  { group: "Create", keys: ["Enter"], action: "acceptProposal", text: "Accept the highlighted proposal (grey box)" },
-  { group: "Create", keys: ["Shift+P"], action: "acceptAllProposals", text: "Accept all proposals shown (those that overlap no box)" },
+  { group: "Create", keys: ["Enter"], action: "acceptProposal", feature: "proposals", text: "Accept the highlighted proposal (grey box)" },
+  { group: "Create", keys: ["Shift+P"], action: "acceptAllProposals", feature: "proposals", text: "Accept all proposals shown (those that overlap no box)" },
   { group: "Select", keys: ["Tab", "Shift+Tab"], action: "selectNext", text: "Select the next / previous box" },
   { group: "Select", keys: ["Esc"], action: "escape", text: "Deselect, leave a mode, close a panel" },
   { group: "Select", keys: ["Z"], action: "focus", text: "Zoom the views onto the selected box" },
@@ -17,24 +19,35 @@ export const HOTKEYS = [
   { group: "Edit", keys: ["Shift+W", "Shift+S"], action: "resize", text: "Longer / shorter" },
   { group: "Edit", keys: ["Shift+D", "Shift+A"], action: "resize", text: "Wider / narrower" },
   { group: "Edit", keys: ["Shift+R", "Shift+F"], action: "resize", text: "Taller / lower" },
-  { group: "Edit", keys: ["G"], action: "refit", text: "Re-fit the box to the points it holds" },
-  { group: "Edit", keys: ["H"], action: "height", text: "Estimate the height (bottom on the ground)" },
+  { group: "Edit", keys: ["G"], action: "refit", feature: "oneclick", text: "Re-fit the box to the points it holds" },
+  { group: "Edit", keys: ["H"], action: "height", feature: "oneclick", text: "Estimate the height (bottom on the ground)" },
   { group: "Edit", keys: ["1 … 8"], action: "setClass", text: "Set the class (numbers shown in the sidebar)" },
   { group: "Edit", keys: ["I"], action: "editTrack", text: "Edit the track id" },
   { group: "Edit", keys: ["L"], action: "lock", text: "Lock / unlock (a locked box is final: nothing moves it)" },
   { group: "Edit", keys: ["Delete", "X"], action: "delete", text: "Delete the box" },
-  { group: "Frames", keys: ["→", "N"], action: "nextFrame", text: "Next frame: every box is carried forward by the tracker" },
+  { group: "Frames", keys: ["→", "N"], action: "nextFrame", text: "Next frame: every box is carried forward (by the tracker chosen in the settings)" },
   { group: "Frames", keys: ["←"], action: "prevFrame", text: "Previous frame" },
   { group: "Frames", keys: ["T"], action: "retrack", text: "Carry the previous frame's boxes here again (locked boxes stay)" },
   { group: "History", keys: ["Ctrl+Z"], action: "undo", text: "Undo" },
   { group: "History", keys: ["Ctrl+Shift+Z", "Ctrl+Y"], action: "redo", text: "Redo" },
   { group: "View", keys: ["M"], action: "colorMode", text: "Colour points by height / intensity" },
   { group: "View", keys: ["+", "−"], action: "pointSize", text: "Bigger / smaller points" },
-  { group: "View", keys: ["P"], action: "toggleProposals", text: "Show / hide proposals" },
-  { group: "View", keys: ["O"], action: "settings", text: "Settings (one-click radius, tracker, point size)" },
+  { group: "View", keys: ["P"], action: "toggleProposals", feature: "proposals", text: "Show / hide proposals" },
+  { group: "View", keys: ["O"], action: "settings", text: "Settings (point size, colours, and the options of the tools this task has)" },
   { group: "View", keys: ["?"], action: "help", text: "This help" },
   { group: "Finish", keys: ["Ctrl+Enter"], action: "submit", text: "Submit (every frame must have been visited)" },
 ];
+
+// The table's entries the enabled features allow (a Set of feature names).
+export function enabledHotkeys(features) {
+  return HOTKEYS.filter((h) => !h.feature || features.has(h.feature));
+}
+
+// The feature an action needs, or null.
+export function featureOf(action) {
+  const h = HOTKEYS.find((k) => k.action === action && k.feature);
+  return h ? h.feature : null;
+}
 
 // key event -> [action, argument]
 export function actionFor(ev) {
@@ -76,11 +89,12 @@ export function actionFor(ev) {
   return null;
 }
 
-// A short line of the keys that matter right now, always on screen.
-export function hintLine(mode, hasSelection) {
+// A short line of the keys that matter right now, always on screen (only enabled actions).
+export function hintLine(mode, hasSelection, features) {
+  const oneclick = features.has("oneclick");
   const base = mode === "oneclick" ? "Click an object's points → box · Esc leave"
     : mode === "draw" ? "Drag a rectangle in the bird's-eye view · Esc leave"
-      : "C one-click · B draw · click a box to select";
-  const edit = hasSelection ? " · W/A/S/D move · Q/E rotate · Shift+W/A/S/D size · G re-fit · L lock · Del delete" : "";
+      : `${oneclick ? "C one-click · " : ""}B draw · click a box to select`;
+  const edit = hasSelection ? ` · W/A/S/D move · Q/E rotate · Shift+W/A/S/D size${oneclick ? " · G re-fit" : ""} · L lock · Del delete` : "";
   return `${base}${edit} · → next frame · Ctrl+Z undo · ? all keys`;
 }

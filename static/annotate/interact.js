@@ -151,8 +151,9 @@ export class Interactions {
       return;
     }
     if (d.kind === "edit") {
-      if (d.moved && !isClick) app.commitGeometry(d.grab.uid, d.now, `drag ${d.grab.mode}`);
-      else app.previewBox(d.grab.uid, null);
+      if (d.moved && !isClick) {
+        if (app.commitGeometry(d.grab.uid, d.now, `drag ${d.grab.mode}`)) app.action("drag", d.grab.uid, { mode: d.grab.mode, view: d.name });
+      } else app.previewBox(d.grab.uid, null);
       this.viewer.fitBoxViews();
       this.viewer.requestRender();
       return;

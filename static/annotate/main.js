@@ -24,6 +24,8 @@ window.saneTool = {
     canRedo: app.history.canRedo(),
     proposals: app.proposals.visible().map((p) => ({ id: p.id, box: p.box, score: p.score })),
     proposalMinScore: app.info ? app.info.proposal_min_score : null,
+    features: app.features ? [...app.features] : [],
+    trackers: app.trackers || [],
     highlightedProposal: app.proposals.highlighted || null,
     unsavedSettings: app.settingsPanel.unsaved,
     boxes: app.store.allLive().map((b) => ({ uid: b.uid, frame: b.frame, track_id: b.track_id, class_name: b.class_name,

@@ -73,7 +73,8 @@ export class Proposals {
     const p = this.visible().find((q) => q.id === this.highlighted);
     if (!p) { toast("Click a grey proposal first, then press Enter."); return; }
     this.highlighted = null;
-    app.create(this.boxState(p, app.store.nextTrackId()), "accept a proposal");
+    const uid = app.create(this.boxState(p, app.store.nextTrackId()), "accept a proposal");
+    if (uid) app.action("accept", uid, { proposal: p.id });
   }
 
   acceptAll() {
@@ -82,7 +83,9 @@ export class Proposals {
     const list = this.visible();
     if (!list.length) { toast("No proposals to accept."); return; }
     let track = app.store.nextTrackId();
-    app.writeAll(`accept ${list.length} proposals`, list.map((p) => ({ uid: newUid(), before: null, after: this.boxState(p, track++) })));
+    const changes = list.map((p) => ({ uid: newUid(), before: null, after: this.boxState(p, track++) }));
+    app.writeAll(`accept ${list.length} proposals`, changes);
+    app.action("accept", changes.length === 1 ? changes[0].uid : null, { boxes: changes.length });
     toast(`${list.length} proposals accepted: check each one.`);
     app.refresh();
   }

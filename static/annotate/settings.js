@@ -1,5 +1,7 @@
 // The settings panel (O): one-click radius, tracker, point size and colours, proposals. A change
-// shows at once and is kept on the server for this annotator (retried while offline).
+// shows at once and is kept on the server for this annotator (retried while offline). The tracker
+// list offers only the trackers the tool configuration allows; the one-click and proposal settings
+// show only with their features (data-feature in the page).
 
 import { ApiError } from "../common/api.js";
 import { $, toast } from "./ui.js";
@@ -16,13 +18,14 @@ export class SettingsPanel {
     app.viewer.setPointSize(s.point_size);
     app.viewer.setColorMode(s.color_mode);
     $("set-radius").value = s.oneclick_radius; $("out-radius").textContent = s.oneclick_radius.toFixed(2);
-    $("set-tracker").value = s.tracker;
     $("set-size").value = s.point_size; $("out-size").textContent = s.point_size;
     $("set-color").value = s.color_mode;
     $("set-proposals").checked = s.show_proposals;
     $("set-unlikely").checked = !!s.show_unlikely_proposals;
     $("set-unlikely").disabled = !(app.info.proposal_min_score > 0); // nothing is hidden otherwise
-    $("set-tracker").disabled = !app.features.has("tracking");
+    for (const o of [...$("set-tracker").options]) if (!app.trackers.includes(o.value)) o.remove(); // only allowed trackers
+    $("set-tracker").value = s.tracker;
+    $("set-tracker").disabled = app.trackers.length < 2;
   }
 
   async change(changes) {

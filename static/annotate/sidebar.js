@@ -23,7 +23,10 @@ export class Sidebar {
     const app = this.app;
     $("sel-class").onchange = (e) => {
       const s = app.selected();
-      if (s) { app.lastClass = e.target.value; app.edit(s.uid, { class_name: e.target.value }, `class ${e.target.value}`); }
+      if (s) {
+        app.lastClass = e.target.value;
+        if (app.edit(s.uid, { class_name: e.target.value }, `class ${e.target.value}`)) app.action("class", s.uid, { class_name: e.target.value });
+      }
       e.target.blur();
     };
     $("sel-track").onchange = (e) => {
@@ -32,7 +35,7 @@ export class Sidebar {
       if (!s || !Number.isInteger(v) || v < 0) return;
       const other = app.store.byTrack(app.frame, v);
       if (other && other.uid !== s.uid) { toast(`Track ${v} already has a box on this frame.`, "error"); e.target.value = s.track_id; return; }
-      app.edit(s.uid, { track_id: v }, `track id ${v}`);
+      if (app.edit(s.uid, { track_id: v }, `track id ${v}`)) app.action("key", s.uid, { op: "track_id" });
     };
   }
 

@@ -1,5 +1,6 @@
 // The engine's tools in the page: one-click (a point -> the object's box), a box drawn by hand
-// (its height from the points under it), re-fit and height estimation of the selected box.
+// (its height from the points under it), re-fit and height estimation of the selected box (the
+// engine's fit: part of one-click, so only where the configuration has the oneclick feature).
 
 import { NetworkError } from "../common/api.js";
 import { contains } from "../common/geometry.js";
@@ -15,8 +16,9 @@ export class BoxTools {
     if (!app.writable()) return;
     const range = app.current.index.heightRange(box);
     if (range && range[1] - range[0] > 0.3) { box[2] = (range[0] + range[1]) / 2; box[5] = Math.min(5, range[1] - range[0]); }
-    app.create({ frame: app.frame, track_id: app.store.nextTrackId(), class_name: app.lastClass, source: "manual",
-                 locked: false, deleted: false, box }, "draw a box");
+    const uid = app.create({ frame: app.frame, track_id: app.store.nextTrackId(), class_name: app.lastClass, source: "manual",
+                             locked: false, deleted: false, box }, "draw a box");
+    if (uid) app.action("draw", uid);
   }
 
   // The highest point near the pointer in the bird's-eye view: what a click there means.
@@ -53,8 +55,9 @@ export class BoxTools {
     performance.clearResourceTimings();
     if (!res.ok) { toast(`One-click: ${res.reason}.`); return; }
     const cls = res.class_name && app.ontology.includes(res.class_name) ? res.class_name : app.lastClass;
-    app.create({ frame, track_id: app.store.nextTrackId(), class_name: cls, source: "one_click", locked: false,
-                 deleted: false, box: res.box }, "one-click");
+    const uid = app.create({ frame, track_id: app.store.nextTrackId(), class_name: cls, source: "one_click", locked: false,
+                             deleted: false, box: res.box }, "one-click");
+    if (uid) app.action("click", uid);
     await app.viewer.nextRender();
     metrics.oneclick_ms.push(performance.now() - t0);
     metrics.oneclick_server_ms.push(res.ms);
@@ -69,7 +72,7 @@ export class BoxTools {
     busy(kind === "refit" ? "Re-fitting…" : "Estimating the height…");
     try {
       const res = await app.api.post(`frames/${b.frame}/${kind === "refit" ? "refit" : "estimate-height"}/`, { box: b.box, class_name: b.class_name });
-      app.edit(b.uid, { box: res.box }, kind === "refit" ? "re-fit" : "estimate height");
+      if (app.edit(b.uid, { box: res.box }, kind === "refit" ? "re-fit" : "estimate height")) app.action("key", b.uid, { op: kind });
     } catch (err) {
       toast(err instanceof NetworkError ? "This needs the server (offline)." : err.message, "error");
     } finally { busy(null); }

@@ -1,7 +1,8 @@
 // The page around the views: the busy line, toasts, the overlays (help, settings, submit, done) and
-// the help's list of keys, built from the hotkey table (hotkeys.js) so it can never miss a key.
+// the help's list of keys, built from the hotkey table (hotkeys.js) so it can never miss a key (and
+// lists only what the tool configuration enables).
 
-import { HOTKEYS } from "./hotkeys.js";
+import { enabledHotkeys } from "./hotkeys.js";
 
 export const $ = (id) => document.getElementById(id);
 
@@ -36,9 +37,10 @@ export function keyOverlayOpen() {
   return !$("help").hidden || !$("settings").hidden || !$("submit").hidden;
 }
 
-export function openHelp() {
+// The help: the keys of the actions the assignment's features enable (a Set of feature names).
+export function openHelp(features) {
   const groups = new Map();
-  for (const h of HOTKEYS) {
+  for (const h of enabledHotkeys(features)) {
     if (!groups.has(h.group)) groups.set(h.group, []);
     groups.get(h.group).push(h);
   }

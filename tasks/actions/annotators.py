@@ -1,4 +1,4 @@
-"""Writes to the work's annotator identities: made, renamed, trusted, blocked.
+"""Writes to the work's annotator identities: made, renamed, trusted, blocked, marked simulated.
 
 The crowd calls these (its workers point at an ``Annotator``); the work only reads the rows.
 """
@@ -34,3 +34,9 @@ def set_blocked(annotator_ids: Iterable[int], blocked: bool, reason: str = "") -
     """Block (or unblock) annotators: a blocked one can open no assignment. Returns rows changed."""
     return Annotator.objects.filter(pk__in=list(annotator_ids)).update(
         blocked=bool(blocked), blocked_reason=(reason if blocked else "")[:500])
+
+
+def set_simulated(annotator_ids: Iterable[int], simulated: bool = True) -> int:
+    """Mark annotators as simulated (a program such as ``simulate_annotators``, not a person), or as
+    people again; the reports mark them. Returns rows changed."""
+    return Annotator.objects.filter(pk__in=list(annotator_ids)).update(simulated=bool(simulated))

@@ -1,10 +1,15 @@
-"""Annotation tasks (HITs): a scene split into frame ranges, with gold frames mixed in."""
+"""Annotation tasks (HITs): a scene split into frame ranges, with gold frames mixed in.
+
+Under an active experiment (``tasks.actions.experiments``) each new task wants configurations x
+assignments per configuration assignments, else the project's assignments per task.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from django.db import transaction
 
+from tasks.actions.experiments import active_experiment
 from tasks.models import AnnotationTask, Scene
 
 
@@ -36,11 +41,13 @@ def pick_gold_frames(scene: Scene, start: int, end: int, share: float, seed: int
 def create_tasks_for_scene(scene: Scene, size: int | None = None) -> list[AnnotationTask]:
     """Tasks covering the scene; ranges that already have a task are left as they are."""
     project = scene.project
+    experiment = active_experiment(project)
+    wanted = experiment.assignments_wanted if experiment is not None else project.assignments_per_task
     made = []
     for start, end in split_ranges(scene.frame_count, size or project.frames_per_task):
         task, created = AnnotationTask.objects.get_or_create(
             scene=scene, frame_start=start, frame_end=end,
-            defaults={"assignments_wanted": project.assignments_per_task,
+            defaults={"assignments_wanted": wanted,
                       "gold_frames": pick_gold_frames(scene, start, end, project.gold_share,
                                                       seed=scene.pk * 1000 + start)},
         )

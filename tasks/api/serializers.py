@@ -102,8 +102,12 @@ class AssignmentSerializer(serializers.Serializer):
     frame_end = serializers.IntegerField()
     frames = FrameInfoSerializer(many=True)
     ontology = serializers.ListField(child=serializers.CharField())
-    tool_config = serializers.CharField()
-    features = serializers.ListField(child=serializers.ChoiceField(choices=FEATURES))
+    tool_config = serializers.CharField(help_text="as stored (legacy values such as 'all' are still read)")
+    configuration = serializers.CharField(help_text="the tool configuration's name: baseline, oneclick, motion, "
+                                                    "guided or full (sane.configurations)")
+    features = serializers.ListField(child=serializers.ChoiceField(choices=FEATURES),
+                                     help_text="what the configuration enables; the API refuses the rest with 403")
+    trackers = serializers.ListField(child=MethodField(), help_text="trackers this assignment may use (copy always)")
     proposal_min_score = serializers.FloatField(
         help_text="the tool hides proposals scoring below this (their share of points a learned model calls an object)")
     settings = SettingsSerializer()

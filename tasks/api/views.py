@@ -23,6 +23,7 @@ from tasks.actions import precompute
 from tasks.actions.frames import ensure_payload
 from tasks.api import serializers as s
 from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
+from tasks.configurations import configuration_name
 
 TAG = ["annotation"]
 ERRORS = {400: s.ErrorSerializer, 403: s.ErrorSerializer, 404: s.ErrorSerializer, 409: s.ErrorSerializer}
@@ -69,7 +70,9 @@ def assignment_payload(request, assignment) -> dict:
                     "points_url": reverse("tasks:api-frame-points", args=[assignment.pk, f.index])} for f in frames],
         "ontology": list(assignment.task.scene.project.ontology or []),
         "tool_config": assignment.tool_config,
+        "configuration": configuration_name(assignment.tool_config),
         "features": act.tool_features(assignment),
+        "trackers": act.tool_trackers(assignment),
         "proposal_min_score": precompute.min_shown_score(),
         "settings": act.tool_settings(assignment),
         "visited_frames": list(assignment.visited_frames or []),

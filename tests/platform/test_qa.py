@@ -151,7 +151,7 @@ def test_report_agrees_with_engine_and_ranks_careless_last(qa_scene):
 
     # Table 1 pools the three workers' per-object IoUs; the careless worker ranks last
     rep = build_report(task.scene.project)
-    row = next(r for r in rep["table1"] if r["setting"] == "all (crowd)")
+    row = next(r for r in rep["table1"] if r["setting"] == "full (crowd)")
     pooled = summarize_ious(np.concatenate([expected.gold[w]["ious"] for w in expected.workers]))
     assert row["mean_iou"] == pytest.approx(pooled["mean_iou"], abs=1e-12)
     assert row["std_iou"] == pytest.approx(pooled["std_iou"], abs=1e-12)
@@ -171,7 +171,7 @@ def test_report_agrees_with_engine_and_ranks_careless_last(qa_scene):
     ranks = {r["label"]: r["rank"] for r in rep["workers"]}
     assert ranks["carl"] == 3
     assert rep["table3"][0]["scene"] == task.scene.name
-    assert rep["table3"][0]["settings"]["all (crowd)"]["mean_iou"] == pytest.approx(pooled["mean_iou"], abs=1e-12)
+    assert rep["table3"][0]["settings"]["full (crowd)"]["mean_iou"] == pytest.approx(pooled["mean_iou"], abs=1e-12)
 
     # trust follows the gold results and agreement
     trust = {w.external_id: w.annotator.trust for w in Worker.objects.select_related("annotator")}
@@ -283,7 +283,7 @@ def test_qa_report_command_formats(qa_scene, tmp_path, capsys):
     call_command("qa_report", "--project", "qa", "--format", "json", "--refresh")
     rep = json.loads(capsys.readouterr().out)
     assert QAReport.objects.filter(task=task).count() == 1
-    assert [r["setting"] for r in rep["table1"]] == ["all (crowd)", "consensus"]
+    assert [r["setting"] for r in rep["table1"]] == ["full (crowd)", "consensus"]
     assert rep["workers"][-1]["label"] == "carl"
     out = tmp_path / "report.html"
     call_command("qa_report", "--project", "qa", "--format", "html", "--out", str(out))
@@ -291,7 +291,7 @@ def test_qa_report_command_formats(qa_scene, tmp_path, capsys):
     assert html.count("<svg") == 2 and "Table 1" in html and "Table 3" in html and "carl" in html
     call_command("qa_report", "--project", "qa", "--format", "csv", "--table", "table1")
     rows = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
-    assert rows[0]["setting"] == "all (crowd)"
+    assert rows[0]["setting"] == "full (crowd)"
     assert float(rows[0]["mean_iou_pct"]) == pytest.approx(100 * rep["table1"][0]["mean_iou"], abs=0.006)
     call_command("qa_report", "--project", "qa", "--format", "csv", "--scene", task.scene.name)
     text = capsys.readouterr().out

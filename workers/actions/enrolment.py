@@ -1,6 +1,8 @@
 """A visitor becomes a worker with an assignment: built-in start links and MTurk's accepted HIT.
 
-Limits are checked under a lock on the publication row, so two visitors cannot both take the last slot.
+Limits are checked under a lock on the publication row, so two visitors cannot both take the last slot
+(nor the same slot of the project's experiment: the assignment's tool configuration comes from
+``tasks.actions.experiments.configuration_for`` under the same lock).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from django.db import IntegrityError, transaction
 from django.db.models import Q
 from django.utils import timezone
 
+from tasks.actions.experiments import configuration_for
 from tasks.models import Assignment
 from workers import conf
 from workers.errors import Refused
@@ -76,7 +79,8 @@ def start_builtin(publication: Publication, worker: Worker) -> Assignment:
     policy = CrowdPolicy.for_project(pub.task.scene.project)
     _check_worker(worker, pub, policy)
     _check_slot(pub)
-    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator,
+                                           tool_config=configuration_for(pub.task, annotator=worker.annotator))
     CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=f"b-{secrets.token_hex(8)}")
     _touch(worker)
     return assignment
@@ -125,7 +129,8 @@ def _accept_mturk(publication, assignment_id, worker_id, hit_id, submit_origin) 
                               status__in=[Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS]) \
         .update(status=Assignment.Status.EXPIRED)
     _check_worker(worker, pub, policy)
-    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator,
+                                           tool_config=configuration_for(pub.task, annotator=worker.annotator))
     CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=assignment_id,
                                    submit_to=submit_origin, remote_status="Accepted")
     _touch(worker)

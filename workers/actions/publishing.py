@@ -1,5 +1,8 @@
 """Publishing a project's tasks to a crowd backend: a plan with its cost first, then idempotent publishing.
 
+A HIT offers the task's assignments (``tasks.actions.experiments.assignments_wanted``: configurations
+x assignments per configuration under the project's active experiment).
+
 A Publication row (with its UniqueRequestToken) is written and committed before the backend is called,
 so a crash or a retry reuses the same token and never makes a second HIT.
 """
@@ -13,6 +16,7 @@ from django.db import transaction
 from django.urls import reverse
 from django.utils import timezone
 
+from tasks.actions.experiments import assignments_wanted
 from tasks.models import AnnotationTask
 from workers import backends, conf
 from workers.backends.base import CrowdBackend, PublishSpec
@@ -106,7 +110,7 @@ def plan_publication(project, backend_name: str, sandbox: bool | None = None, ta
     if backend_name == "mturk" and not conf.site_url().startswith("https://"):
         plan.warnings.append(f"SANE_SITE_URL is {conf.site_url()!r}: MTurk only frames https:// pages")
     for task in _tasks(project, tasks):
-        n = int(task.assignments_wanted or project.assignments_per_task)
+        n = assignments_wanted(task)
         plan.items.append(PlanItem(task=task, max_assignments=n, reward_cents=reward,
                                    fee_cents=fees.fee_cents(reward, n), existing=existing.get(task.pk)))
     return plan
@@ -122,7 +126,7 @@ def _record_attempt(task: AnnotationTask, backend: CrowdBackend, policy: CrowdPo
     with transaction.atomic():
         slug = new_slug()
         reward = policy.effective_reward_cents()
-        n = int(task.assignments_wanted or task.scene.project.assignments_per_task)
+        n = assignments_wanted(task)
         pub, created = Publication.objects.select_for_update().get_or_create(
             task=task, backend=backend.name, sandbox=backend.sandbox,
             defaults={"slug": slug, "request_token": f"sane-{slug}", "reward_cents": reward,

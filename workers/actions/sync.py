@@ -14,6 +14,7 @@ from django.db import transaction
 from django.db.models import Q
 from django.utils import timezone
 
+from tasks.actions.experiments import configuration_for
 from tasks.models import Assignment
 from workers.actions.publishing import backend_for
 from workers.backends.base import CrowdBackend, RemoteAssignment
@@ -69,7 +70,8 @@ def _record_remote_decision(crowd: CrowdAssignment, remote: RemoteAssignment) ->
 def _unknown(pub: Publication, remote: RemoteAssignment) -> CrowdAssignment:
     """An assignment the backend knows and we do not (the page never loaded, or lost data): made visible."""
     worker, _ = Worker.objects.get_or_create(backend=pub.backend, external_id=remote.worker_id or "unknown")
-    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator,
+                                           tool_config=configuration_for(pub.task, annotator=worker.annotator))
     return CrowdAssignment.objects.create(
         assignment=assignment, publication=pub, external_id=remote.external_id, remote_status=remote.status,
         decision=CrowdAssignment.Decision.HELD, decided_by="sync", decided_at=timezone.now(),

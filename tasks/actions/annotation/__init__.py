@@ -4,7 +4,6 @@ One module per idea; this package re-exports the names the API and views use (``
 """
 
 from tasks.actions.annotation.assignment import (
-    FEATURES,
     OPEN_STATUSES,
     assignment_frames,
     ensure_open,
@@ -13,7 +12,9 @@ from tasks.actions.annotation.assignment import (
     is_open,
     open_assignment,
     require_feature,
+    require_tracker,
     tool_features,
+    tool_trackers,
 )
 from tasks.actions.annotation.batch import apply_batch
 from tasks.actions.annotation.boxes import (
@@ -55,11 +56,13 @@ from tasks.actions.annotation.settings import (
     tool_settings,
 )
 from tasks.actions.annotation.submit import submit
+from tasks.configurations import FEATURES
 from tasks.timing import IDLE_AFTER_S, active_seconds, object_times, timing_summary
 
 __all__ = [
     "FEATURES", "OPEN_STATUSES", "assignment_frames", "ensure_open", "frame_in_range", "frame_indices", "is_open",
-    "open_assignment", "require_feature", "tool_features", "apply_batch", "EDITABLE", "MAX_SIZE", "MIN_SIZE",
+    "open_assignment", "require_feature", "require_tracker", "tool_features", "tool_trackers", "apply_batch",
+    "EDITABLE", "MAX_SIZE", "MIN_SIZE",
     "box_state", "clean_class", "clean_geometry", "clean_track_id", "create_box", "delete_box", "get_box",
     "list_boxes", "next_track_id", "update_box", "CONTEXT_CACHE_SIZE", "cached_frame_count", "clear_context_cache",
     "estimate_box_height", "frame_context", "frame_proposals", "one_click_at", "oneclick_params", "refit_box",

@@ -2,34 +2,46 @@
 
 from __future__ import annotations
 
-import re
-
 from django.utils import timezone
 
 from sane.errors import InputError
 from tasks.actions.annotation.errors import Closed, FeatureDisabled, NotFound
+from tasks.configurations import configuration_name, features_for, trackers_for
 from tasks.models import Assignment, Frame
 
 OPEN_STATUSES = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS)
-FEATURES = ("draw", "oneclick", "tracking", "proposals")
+FEATURE_NAMES = {"draw": "Drawing", "oneclick": "One-click", "motion": "The motion-model tracker",
+                 "guided": "Guided tracking", "proposals": "Proposals"}
 
 
 def tool_features(assignment: Assignment) -> list[str]:
-    """Tools enabled by ``tool_config``: ``all``, ``manual`` (drawing only, the paper's baseline),
-    or names joined by ``+`` (e.g. ``oneclick+tracking``); drawing is always there."""
-    cfg = (assignment.tool_config or "all").strip().lower()
-    if cfg in ("", "all"):
-        return list(FEATURES)
-    if cfg in ("manual", "baseline", "none"):
-        return ["draw"]
-    asked = set(re.split(r"[+,\s]+", cfg))
-    return [f for f in FEATURES if f == "draw" or f in asked]
+    """Features the assignment's configuration enables (``tasks.configurations``): drawing always."""
+    return list(features_for(assignment.tool_config))
 
 
-def require_feature(assignment: Assignment, feature: str) -> None:
+def tool_trackers(assignment: Assignment) -> list[str]:
+    """Trackers the configuration allows: ``copy`` always, ``motion`` and ``guided`` with their features."""
+    return list(trackers_for(assignment.tool_config))
+
+
+def _refusal(assignment: Assignment, what: str) -> FeatureDisabled:
+    name = configuration_name(assignment.tool_config)
+    return FeatureDisabled(f"{what} is not part of this assignment: its tool configuration is {name!r} "
+                           f"({', '.join(tool_features(assignment))}).", configuration=name,
+                           features=tool_features(assignment))
+
+
+def require_feature(assignment: Assignment, feature: str, what: str | None = None) -> None:
+    """FeatureDisabled (403) unless the configuration enables ``feature``; ``what`` names the refused
+    action in the message (default: the feature)."""
     if feature not in tool_features(assignment):
-        raise FeatureDisabled(f"{feature} is not enabled for this assignment (tool configuration "
-                              f"{assignment.tool_config!r})")
+        raise _refusal(assignment, what or FEATURE_NAMES.get(feature, feature))
+
+
+def require_tracker(assignment: Assignment, method: str) -> None:
+    """FeatureDisabled (403) unless the configuration allows the tracker ``method``."""
+    if method not in tool_trackers(assignment):
+        raise _refusal(assignment, f"The {method!r} tracker")
 
 
 def is_open(assignment: Assignment) -> bool:

@@ -20,7 +20,7 @@ from sane.errors import InputError
 from sane.oneclick import OneClickParams, build_context, estimate_height, fit_box_to_points, one_click
 from sane.segmentation.base import SegmentationResult
 from sane.tracking import Observation, TrackingParams, motion_only, track_next_frame
-from tasks.actions.annotation.assignment import frame_in_range, require_feature
+from tasks.actions.annotation.assignment import frame_in_range, require_feature, require_tracker
 from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_id
 from tasks.actions.annotation.settings import TRACKERS, tool_settings
 from tasks.actions.frames import load_frame_points
@@ -117,7 +117,9 @@ def _is_cached(frame: Frame) -> bool:
 
 
 def refit_box(assignment: Assignment, frame_index: int, box, class_name: str | None = None) -> list[float]:
-    """Re-fit a box the annotator moved to the points it holds (footprint, heading and height)."""
+    """Re-fit a box the annotator moved to the points it holds (footprint, heading and height).
+    The engine's fit is one-click's assist: it needs the ``oneclick`` feature."""
+    require_feature(assignment, "oneclick", "Re-fit (the engine's fit, part of one-click)")
     frame = frame_in_range(assignment, frame_index)
     hint = clean_geometry(box)
     ctx = frame_context(frame)
@@ -127,7 +129,9 @@ def refit_box(assignment: Assignment, frame_index: int, box, class_name: str | N
 
 
 def estimate_box_height(assignment: Assignment, frame_index: int, box) -> list[float]:
-    """Bottom on the ground, top at the highest point over the footprint; the footprint is kept."""
+    """Bottom on the ground, top at the highest point over the footprint; the footprint is kept.
+    Like re-fit, part of one-click's assist (the ``oneclick`` feature)."""
+    require_feature(assignment, "oneclick", "Height estimation (the engine's fit, part of one-click)")
     frame = frame_in_range(assignment, frame_index)
     b = clean_geometry(box)
     ctx = frame_context(frame)
@@ -159,8 +163,7 @@ def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], me
     method = method or tool_settings(assignment)["tracker"]
     if method not in TRACKERS:
         raise InputError(f"tracker must be one of {list(TRACKERS)}, got {method!r}")
-    if method != "copy":
-        require_feature(assignment, "tracking")
+    require_tracker(assignment, method)
     src = frame_in_range(assignment, from_index)
     dst = frame_in_range(assignment, int(from_index) + 1)
     started = time.perf_counter()

@@ -1,12 +1,18 @@
-"""The browser's events (views, pauses, tool use): checked, stored once each, frames marked visited."""
+"""The browser's events (views, pauses, tool use, actions): checked, stored once each, frames marked visited.
+
+An ``action`` event (``tasks.effort``: one per user action that creates or changes a box) must say
+which kind it is in ``data.what``; its ``box`` (a box uid) may name a box created in the same batch.
+"""
 
 from __future__ import annotations
 
+from django.core.exceptions import ValidationError
 from django.db import transaction
 
 from sane.errors import InputError
 from tasks.actions.annotation.assignment import assignment_frames, is_open
 from tasks.actions.annotation.boxes import _when
+from tasks.effort import ACTION_KIND, ACTION_WHATS
 from tasks.models import AnnotationEvent, Assignment, Box
 from tasks.timing import BOX_EVENT_KINDS
 
@@ -33,18 +39,38 @@ def clean_events(assignment: Assignment, events: list[dict]) -> list[AnnotationE
         data = e.get("data") or {}
         if not isinstance(data, dict):
             raise InputError("event data must be an object")
+        if kind == ACTION_KIND and data.get("what") not in ACTION_WHATS:
+            raise InputError(f"an action event's data.what must be one of {list(ACTION_WHATS)}, "
+                             f"got {data.get('what')!r}")
         if uid and uid in known:
             continue
         known.add(uid)
-        rows.append(AnnotationEvent(assignment=assignment, frame=frame, box=boxes.get(str(e.get("box"))), kind=kind,
-                                    data=data, client_time=_when(e.get("client_time")), uid=uid))
+        row = AnnotationEvent(assignment=assignment, frame=frame, box=boxes.get(str(e.get("box"))), kind=kind,
+                              data=data, client_time=_when(e.get("client_time")), uid=uid)
+        row.box_uid = str(e.get("box") or "")  # a box the same batch creates is found when the rows are stored
+        rows.append(row)
     return rows
+
+
+def _link_new_boxes(assignment: Assignment, rows: list[AnnotationEvent]) -> None:
+    """Rows naming a box that did not exist when they were checked (created by the same batch)."""
+    waiting = {r.box_uid for r in rows if r.box_id is None and getattr(r, "box_uid", "")}
+    if not waiting:
+        return
+    try:
+        found = {str(b.uid): b for b in Box.objects.filter(assignment=assignment, uid__in=list(waiting))}
+    except ValidationError:  # not a uuid: the event keeps no box
+        found = {}
+    for r in rows:
+        if r.box_id is None and getattr(r, "box_uid", "") in found:
+            r.box = found[r.box_uid]
 
 
 def record_events(assignment: Assignment, events, rows: list[AnnotationEvent] | None = None) -> int:
     """Store a batch of the browser's events (each once, by its uid); ``frame_view`` marks the
     frame visited. Returns how many were new."""
     rows = clean_events(assignment, events) if rows is None else rows
+    _link_new_boxes(assignment, rows)
     AnnotationEvent.objects.bulk_create(rows, ignore_conflicts=True)
     visits = [r.frame.index for r in rows if r.kind == "frame_view" and r.frame is not None]
     if visits and is_open(assignment):

@@ -8,7 +8,7 @@ from django.db import transaction
 
 from sane.errors import InputError
 from sane.oneclick import OneClickParams
-from tasks.actions.annotation.assignment import tool_features
+from tasks.actions.annotation.assignment import require_tracker, tool_trackers
 from tasks.models import Assignment, ToolSettings
 
 TRACKERS = ("copy", "motion", "guided")
@@ -70,14 +70,17 @@ def tool_settings(assignment: Assignment) -> dict:
     out = default_settings(assignment)
     if row is not None:
         out.update({k: v for k, v in row.data.items() if k in SETTING_RULES})
-    if "tracking" not in tool_features(assignment):
-        out["tracker"] = "copy"
+    allowed = tool_trackers(assignment)
+    if out["tracker"] not in allowed:  # kept from another assignment, or the project's default
+        out["tracker"] = allowed[-1]  # the most capable tracker this configuration allows
     return out
 
 
 @transaction.atomic
 def save_tool_settings(assignment: Assignment, changes: dict) -> dict:
     clean = clean_settings(changes)
+    if "tracker" in clean:
+        require_tracker(assignment, clean["tracker"])
     row = _settings_row(assignment, create=True)
     row = ToolSettings.objects.select_for_update().get(pk=row.pk)
     row.data = {**row.data, **clean}

@@ -10,6 +10,7 @@ from django.core.management import call_command
 from django.core.management.base import BaseCommand
 from django.urls import reverse
 
+from tasks.actions.experiments import configuration_for
 from tasks.actions.tasks import create_tasks_for_scene
 from tasks.models import AnnotationTask, Assignment, Project
 
@@ -37,6 +38,7 @@ class Command(BaseCommand):
         staff = get_user_model().objects.filter(is_superuser=True).order_by("pk").first()
         task = AnnotationTask.objects.filter(scene__project=project_row).order_by("pk").first()
         if staff and task:
-            assignment, _ = Assignment.objects.get_or_create(task=task, user=staff, defaults={"tool_config": "all"})
+            assignment = Assignment.objects.filter(task=task, user=staff).first() or Assignment.objects.create(
+                task=task, user=staff, tool_config=configuration_for(task, user=staff))
             self.stdout.write(f"annotate as {staff.username}: {settings.SITE_URL}"
                               f"{reverse('tasks:annotate-staff', args=[assignment.pk])}")

@@ -11,8 +11,9 @@ from tasks.reports import FORMATS, TABLES, build_report, render
 
 
 class Command(BaseCommand):
-    help = ("The paper-style QA report of a project (Table 1 by tool configuration and worker group, Table 3 "
-            "per scene, workers ranked) as HTML with plots, CSV or JSON.")
+    help = ("The paper-style QA report of a project (Table 1 by tool configuration and worker group, Table 2 "
+            "with bootstrap intervals and the speed-up over baseline, Table 3 per scene, workers ranked) as HTML "
+            "with plots, CSV or JSON.")
 
     def add_arguments(self, parser):
         parser.add_argument("--project", required=True)
