@@ -14,6 +14,7 @@ import sys
 from sane.errors import SaneError
 
 BENCHMARKS = {
+    "effort": "sane.bench.effort",
     "iou": "sane.bench.iou",
     "oneclick": "sane.bench.oneclick",
     "proposals": "sane.bench.proposals",

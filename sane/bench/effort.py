@@ -1,0 +1,168 @@
+"""``python -m sane.bench effort --data DIR``: how many actions and seconds an object costs, per tool configuration.
+
+The simulated annotator (``sane.effort.policy``) annotates every scored object of every reference
+track of DIR under each configuration (``sane.configurations``), the engine giving the assists
+(``sane.effort.run``). Per configuration: ``actions_per_object`` (actions until the BEV IoU with
+what the annotator sees reaches ``--target``: the 3D-box counterpart of NoC@85 in interactive
+segmentation), ``seconds_per_object`` (the KLM time model, ``sane.effort.costs``; frame changes
+are counted apart, in ``frame_seconds``), the final ``mean_iou`` and recalls against the reference
+(the shared protocol), and the same per class. ``speedup_actions`` = actions(baseline) /
+actions(full). ``failures``: per configuration and assist, how often the assist's box was not
+already good enough (``ok``: it reached the target with no edit), by class, range band and track
+age (frames the track already had a box), with the actions it cost.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sane.configurations import CONFIGURATIONS
+from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET
+from sane.effort.costs import seconds
+from sane.effort.profiles import PROFILES, get_profile
+from sane.effort.run import effort_records
+from sane.errors import InputError
+from sane.io import load_dataset
+from sane.metrics import class_group, summarize_ious
+
+RANGE_BANDS = (10.0, 20.0, 30.0, 40.0)  # metres: 0-10, 10-20, 20-30, 30-40, 40+
+AGE_BANDS = ((0, 0, "0"), (1, 1, "1"), (2, 2, "2"), (3, 5, "3-5"), (6, 10**9, "6+"))
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--data", required=True, help="a labelled data folder (any supported layout)")
+    parser.add_argument("--target", type=float, default=DEFAULT_TARGET,
+                        help=f"BEV IoU with the seen box that ends the edits (default {DEFAULT_TARGET})")
+    parser.add_argument("--min-points", type=int, default=20, help="points a scored box needs (default 20)")
+    parser.add_argument("--profile", default="skilled", choices=sorted(PROFILES), help="annotator profile")
+    parser.add_argument("--seed", type=int, default=0, help="seed of perception and hand noise")
+    parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="actions at most per object")
+    parser.add_argument("--configurations", default=",".join(CONFIGURATIONS),
+                        help="comma-separated subset of " + ",".join(CONFIGURATIONS))
+
+
+def range_band(r: float) -> str:
+    lo = 0
+    for hi in RANGE_BANDS:
+        if r < hi:
+            return f"{lo:g}-{hi:g}"
+        lo = hi
+    return f"{lo:g}+"
+
+
+def age_band(age: int) -> str:
+    return next(name for lo, hi, name in AGE_BANDS if lo <= age <= hi)
+
+
+def _mean(values) -> float:
+    return round(float(np.mean(values)), 4) if len(values) else 0.0
+
+
+def _effort(recs: list[dict]) -> dict:
+    """The figures of a set of records (one configuration, or one class of it)."""
+    iou = summarize_ious([r["iou"] for r in recs])
+    return {
+        "objects": len(recs),
+        "actions_per_object": _mean([r["actions"] for r in recs]),
+        "seconds_per_object": _mean([r["seconds"] for r in recs]),
+        "mean_iou": round(iou["mean_iou"], 4), "std_iou": round(iou["std_iou"], 4),
+        "recall_50": round(iou["recall_50"], 4), "recall_70": round(iou["recall_70"], 4),
+        "reached": _mean([r["reached"] for r in recs]),
+        "heading_flipped": _mean([r["flipped"] for r in recs]),
+    }
+
+
+def _per_class(recs: list[dict]) -> dict:
+    groups: dict[str, list] = {}
+    for r in recs:
+        groups.setdefault(r["class"], []).append(r)
+        if class_group(r["class"]) == "vehicle":
+            groups.setdefault("vehicle", []).append(r)
+    return {cls: _effort(g) for cls, g in sorted(groups.items())}
+
+
+def _breakdown(recs: list[dict], key) -> dict:
+    groups: dict[str, list] = {}
+    for r in recs:
+        groups.setdefault(key(r), []).append(r)
+    return {k: {"n": len(g), "ok": _mean([r["start_iou_seen"] >= r["target"] for r in g]),
+                "start_iou": _mean([r["start_iou_seen"] for r in g]), "actions": _mean([r["actions"] for r in g])}
+            for k, g in sorted(groups.items())}
+
+
+def _counts(keys) -> dict:
+    out: dict[str, int] = {}
+    for k in keys:
+        out[k] = out.get(k, 0) + 1
+    return dict(sorted(out.items()))
+
+
+def _failures(recs: list[dict]) -> dict:
+    """Per assist: how often its box was not good enough as it came, and where."""
+    out = {}
+    for assist in ("carry", "proposal", "oneclick", "draw"):
+        mine = [r for r in recs if r["assist"] == assist]
+        tried = [r for r in recs if assist in r["failed"]]
+        if not mine and not tried:
+            continue
+        entry = _breakdown(mine, lambda r: "all").get("all", {"n": 0, "ok": 0.0, "start_iou": 0.0, "actions": 0.0})
+        entry["no_box"] = len(tried)
+        entry["by_class"] = _breakdown(mine, lambda r: r["class"])
+        entry["by_range"] = _breakdown(mine, lambda r: range_band(r["range"]))
+        if assist == "carry":
+            entry["by_age"] = _breakdown(mine, lambda r: age_band(r["age"]))
+            entry["by_gap"] = _breakdown(mine, lambda r: str(r["gap"]))
+        if tried:
+            entry["no_box_by_class"] = _counts(r["class"] for r in tried)
+            entry["no_box_by_range"] = _counts(range_band(r["range"]) for r in tried)
+        out[assist] = entry
+    return out
+
+
+def summarize(records: list[dict], frame_changes: dict, target: float, profile) -> dict:
+    """The benchmark's JSON object from ``effort_records``' output."""
+    names = list(frame_changes)
+    out = {"objects": 0, "target": target, "profile": get_profile(profile).name, "configurations": {},
+           "failures": {}}
+    frame_s = seconds("frame", get_profile(profile))
+    for name in names:
+        recs = [dict(r, target=target) for r in records if r["config"] == name]
+        out["objects"] = len(recs)
+        entry = _effort(recs)
+        entry["assists"] = {a: sum(r["assist"] == a for r in recs) for a in ("carry", "proposal", "oneclick", "draw")}
+        kinds = sorted({k for r in recs for k in r["kinds"]})
+        entry["actions_by_kind"] = {k: _mean([r["kinds"].get(k, 0) for r in recs]) for k in kinds}
+        entry["frame_changes"] = frame_changes[name]
+        entry["frame_seconds"] = round(frame_changes[name] * frame_s, 2)
+        entry["per_class"] = _per_class(recs)
+        out["configurations"][name] = entry
+        out["failures"][name] = _failures(recs)
+    conf = out["configurations"]
+    if "baseline" in conf and "full" in conf:
+        base, full = conf["baseline"], conf["full"]
+        out["speedup_actions"] = round(base["actions_per_object"] / max(full["actions_per_object"], 1e-9), 3)
+        out["speedup_seconds"] = round(base["seconds_per_object"] / max(full["seconds_per_object"], 1e-9), 3)
+        out["goals"] = {"full_4x_fewer_actions": out["speedup_actions"] >= 4.0,
+                        "full_iou_at_least_baseline": full["mean_iou"] >= base["mean_iou"]}
+    if "guided" in conf and "motion" in conf:
+        tracked = conf["guided"]["assists"]["carry"] > 0  # one-frame folders track nothing: no verdict
+        out.setdefault("goals", {})["guided_fewer_actions_than_motion"] = (
+            conf["guided"]["actions_per_object"] < conf["motion"]["actions_per_object"] if tracked else None)
+    return out
+
+
+def run(args) -> dict:
+    names = [n.strip() for n in str(args.configurations).split(",") if n.strip()]
+    unknown = [n for n in names if n not in CONFIGURATIONS]
+    if not names or unknown:
+        raise InputError(f"--configurations {args.configurations!r}: expected some of {', '.join(CONFIGURATIONS)}")
+    if not 0.0 < float(args.target) <= 1.0:
+        raise InputError(f"--target must be in (0, 1], got {args.target}")
+    scenes = load_dataset(args.data)
+    records, frame_changes = effort_records(scenes, names, profile=args.profile, seed=int(args.seed),
+                                            target=float(args.target), min_points=int(args.min_points),
+                                            budget=int(args.budget))
+    out = summarize(records, frame_changes, float(args.target), args.profile)
+    out.update({"data": str(args.data), "seed": int(args.seed), "min_points": int(args.min_points),
+                "budget": int(args.budget)})
+    return out

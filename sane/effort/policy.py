@@ -1,0 +1,179 @@
+"""The simulated annotator's policy: see the object, take the first assist on offer, correct it.
+
+Driver-agnostic: the policy decides and produces ``Step``s; the caller supplies the assists'
+results through callables (the offline benchmark from the engine, the simulated workers from the
+platform's HTTP API), so both drivers run literally this code.
+
+Per object (``annotate_object``):
+
+1. The annotator "sees" the reference box with the profile's perception noise (``perceive``).
+2. They take the first assist their configuration offers (``choose_assist``), in this order:
+   - ``carry``: the object had a box on the previous frame, so the frame change already brought
+     it here (every configuration carries: ``copy`` in baseline and oneclick, the motion model in
+     motion, guided tracking in guided and full; the tool hides proposals under a box, so a
+     carried object never reaches the proposal step);
+   - ``proposal``: a proposal overlaps what they see by BEV IoU >= ``PROPOSAL_ACCEPT_IOU`` (the
+     usual detection-match rule, the proposals benchmark's ``object_recall_50``);
+   - ``oneclick``: there is a point to click (the protocol's simulated click, holding C);
+   - ``draw``: by hand (``draw_steps``).
+   An assist that gives no box (a failed one-click, a carry the driver could not make) costs its
+   action and the next one is taken.
+3. A class key when the box's class is not the object's (drawn boxes take the tool's last class,
+   one-click and proposals their guess, carried boxes keep theirs).
+4. Edits until the BEV IoU with the seen box reaches the target or the budget runs out
+   (``correct_steps``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET, correct_steps, draw_steps
+from sane.effort.costs import Clock
+from sane.effort.operations import MIN_SIDE
+from sane.effort.profiles import get_profile
+from sane.effort.steps import ObjectTrace, Step
+from sane.iou import bev_iou, bev_iou_matrix
+
+__all__ = [
+    "ASSISTS", "DEFAULT_BUDGET", "DEFAULT_TARGET", "PROPOSAL_ACCEPT_IOU", "ObjectTrace", "Step",
+    "annotate_object", "best_proposal", "choose_assist", "correct_steps", "draw_steps", "perceive",
+]
+
+ASSISTS = ("carry", "proposal", "oneclick", "draw")
+PROPOSAL_ACCEPT_IOU = 0.5
+
+
+def perceive(reference_box, profile="skilled", rng=None) -> np.ndarray:
+    """The box the annotator sees: the reference with the profile's noise (``sane.effort.profiles``).
+
+    Noise scales with the object's range from the sensor; one draw of 7 normals per call, so the
+    result depends only on the rng's state.
+    """
+    prof = get_profile(profile)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    ref = np.asarray(reference_box, dtype=np.float64).reshape(7)
+    r = float(np.hypot(ref[0], ref[1]))
+    z = rng.normal(0.0, 1.0, 7)
+    pos, size = float(prof.pos_sigma(r)), float(prof.size_sigma(r))
+    seen = ref.copy()
+    seen[:3] += pos * z[:3]
+    seen[3:6] = np.maximum(MIN_SIDE, ref[3:6] + size * z[3:6])
+    seen[6] = float(np.mod(ref[6] + float(prof.yaw_sigma(r, ref[3])) * z[6] + np.pi, 2 * np.pi) - np.pi)
+    return seen
+
+
+def best_proposal(seen, proposals) -> tuple[int | None, float]:
+    """Index and BEV IoU of the proposal overlapping ``seen`` most (None, 0.0 when there is none)."""
+    props = np.asarray(proposals if proposals is not None else np.zeros((0, 7)), dtype=np.float64).reshape(-1, 7)
+    if not len(props):
+        return None, 0.0
+    ious = bev_iou_matrix(np.asarray(seen, dtype=np.float64).reshape(1, 7), props)[0]
+    k = int(np.argmax(ious))
+    return (k, float(ious[k])) if ious[k] > 0 else (None, 0.0)
+
+
+def choose_assist(features, *, has_previous: bool, proposal_box=None, proposals_iou: float = 0.0,
+                  can_click: bool = False, min_proposal_iou: float = PROPOSAL_ACCEPT_IOU) -> str:
+    """The first assist ``features`` offer for this object: carry, proposal, oneclick or draw."""
+    feats = set(features)
+    if has_previous:
+        return "carry"
+    if "proposals" in feats and proposal_box is not None and proposals_iou >= min_proposal_iou:
+        return "proposal"
+    if "oneclick" in feats and can_click:
+        return "oneclick"
+    return "draw"
+
+
+def _as_result(value):
+    """(box or None, class or None) from what a one-click or carry callable returned."""
+    if value is None:
+        return None, None
+    if hasattr(value, "ok") and hasattr(value, "box"):  # sane.oneclick.OneClickResult
+        return (value.box, getattr(value, "class_name", None)) if value.ok else (None, None)
+    if isinstance(value, dict):
+        return value.get("box") if value.get("ok", True) else None, value.get("class_name")
+    if isinstance(value, tuple):
+        return value[0], (value[1] if len(value) > 1 else None)
+    return value, None
+
+
+def annotate_object(features, seen, *, cls: str | None = None, previous_box=None, proposals=None,
+                    proposal_classes=None, click=None,
+                    oneclick_fn: Callable | None = None, carry_fn: Callable | None = None,
+                    profile="skilled", rng=None, target: float = DEFAULT_TARGET,
+                    budget: int = DEFAULT_BUDGET, last_class: str | None = None,
+                    clock: Clock | None = None) -> ObjectTrace:
+    """Annotate one object end to end (see the module docstring); returns its ObjectTrace.
+
+    seen: (7,) what the annotator sees (``perceive``); cls: its class. previous_box: the track's
+    box on the previous frame, or None. carry_fn(): the box the tracker carried here (box, or
+    (box, class)); without it the carry is a copy of previous_box. proposals: (K, 7) proposals
+    shown on the frame, proposal_classes their classes. click: (3,) where the person clicks, or
+    None; oneclick_fn(click) -> box | (box, class) | OneClickResult | {"ok", "box", "class_name"}
+    | None. last_class: the tool's last used class (drawn boxes get it). clock: KLM state to keep
+    across objects (one is made per object otherwise).
+    """
+    prof = get_profile(profile)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    clock = clock if clock is not None else Clock(prof)
+    clock.new_object()
+    seen = np.asarray(seen, dtype=np.float64).reshape(7)
+    steps: list[Step] = []
+    failed: list[str] = []
+    has_previous = previous_box is not None
+    p_index, p_iou = (None, 0.0)
+    if "proposals" in set(features) and proposals is not None:
+        proposals = np.asarray(proposals, dtype=np.float64).reshape(-1, 7)
+        p_index, p_iou = best_proposal(seen, proposals)
+    can_click = click is not None and oneclick_fn is not None
+    box, box_cls, assist = None, None, "draw"
+    while box is None:
+        assist = choose_assist(features, has_previous=has_previous,
+                               proposal_box=None if p_index is None else proposals[p_index],
+                               proposals_iou=p_iou, can_click=can_click)
+        if assist == "carry":
+            has_previous = False
+            if carry_fn is None:
+                box, box_cls = np.asarray(previous_box, dtype=np.float64), cls
+            else:
+                box, box_cls = _as_result(carry_fn())
+                box_cls = box_cls or cls  # a carried box keeps its track's class
+            if box is not None:
+                steps.append(Step("carry", "carry", np.asarray(box, dtype=np.float64).copy(),
+                                  clock.tick("carry", ("carry",)), action="carry"))
+            else:
+                failed.append("carry")
+        elif assist == "proposal":
+            box = np.asarray(proposals[p_index], dtype=np.float64)
+            box_cls = proposal_classes[p_index] if proposal_classes is not None else None
+            box_cls = box_cls or last_class
+            steps.append(Step("accept", "accept", box.copy(), clock.tick("accept", ("accept",)),
+                              action="accept", proposal_index=int(p_index)))
+        elif assist == "oneclick":
+            can_click = False
+            point = np.asarray(click, dtype=np.float64).reshape(3)
+            box, box_cls = _as_result(oneclick_fn(point))
+            box_cls = box_cls or last_class
+            steps.append(Step("click", "oneclick", None if box is None else np.asarray(box, dtype=np.float64).copy(),
+                              clock.tick("click", ("click",)), action="oneclick", click=point))
+            if box is None:
+                failed.append("oneclick")
+        else:
+            steps += draw_steps(seen, prof, rng, target=target, budget=max(1, budget - len(steps)), clock=clock)
+            box, box_cls = steps[-1].box, last_class
+    box = np.asarray(box, dtype=np.float64).reshape(7).copy()
+    if cls is not None and box_cls != cls and len(steps) < budget:
+        steps.append(Step("class", "class", box.copy(), clock.tick("class", ("class",)),
+                          action="class", class_name=cls))
+        box_cls = cls
+    if assist != "draw" or bev_iou(box, seen) < target:
+        steps += correct_steps(box, seen, target=target, profile=prof, rng=rng,
+                               budget=budget - len(steps), clock=clock)
+    if steps[-1].box is not None:
+        box = steps[-1].box.copy()
+    iou = bev_iou(box, seen)
+    return ObjectTrace(steps, box, assist, bool(iou >= target), box_cls, float(iou), failed)

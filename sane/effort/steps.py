@@ -1,0 +1,64 @@
+"""What the simulated annotator does, one action at a time, and what became of one object.
+
+A ``Step`` is one action of the tool with the box as it is after it, so a driver can replay it
+(send the same request and event the browser would) and a report can time it. ``op`` tells the
+driver what to send:
+
+- ``create``: create a box ``box`` (drawn by hand: source "manual");
+- ``update``: set the current box to ``box`` (a key nudge or a drag);
+- ``oneclick``: one-click at ``click`` (the driver asked its one-click for the box already; it
+  creates it with source "one_click"); ``box`` is None when the click found no object;
+- ``accept``: accept the proposal ``proposal_index`` (its box is ``box``);
+- ``carry``: keep the box the tracker carried to this frame (nothing to send but a select);
+- ``class``: set the current box's class to ``class_name``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+OPS = ("create", "update", "oneclick", "accept", "carry", "class")
+
+
+@dataclass
+class Step:
+    kind: str  # a cost kind of sane.effort.costs (click, drag, key, accept, carry, class, frame)
+    op: str  # what the driver must do (OPS)
+    box: np.ndarray | None  # (7,) the box after the step; None when the step produced none
+    seconds: float  # modelled time of the step (sane.effort.costs.Clock)
+    action: str = ""  # the tool's name for it: "draw", "move", "rotate", "resize", "drag x+y-", ...
+    click: np.ndarray | None = None  # (3,) for op "oneclick"
+    proposal_index: int | None = None  # for op "accept"
+    class_name: str | None = None  # for op "class"
+
+    def to_dict(self) -> dict:
+        """JSON-ready form."""
+        return {
+            "kind": self.kind, "op": self.op, "action": self.action, "seconds": float(self.seconds),
+            "box": None if self.box is None else [float(v) for v in self.box],
+            "click": None if self.click is None else [float(v) for v in self.click],
+            "proposal_index": self.proposal_index, "class_name": self.class_name,
+        }
+
+
+@dataclass
+class ObjectTrace:
+    """One object annotated end to end: the steps, the final box, which assist gave the start."""
+
+    steps: list[Step]
+    box: np.ndarray | None
+    assist: str  # carry | proposal | oneclick | draw: the assist whose box was kept
+    reached: bool  # BEV IoU with the seen box reached the target
+    class_name: str | None = None  # the class the box ends with
+    iou_seen: float = 0.0  # BEV IoU of the final box with what the annotator saw
+    failed: list[str] = field(default_factory=list)  # assists tried first that gave no box
+
+    @property
+    def actions(self) -> int:
+        return len(self.steps)
+
+    @property
+    def seconds(self) -> float:
+        return float(sum(s.seconds for s in self.steps))

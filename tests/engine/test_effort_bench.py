@@ -1,0 +1,112 @@
+"""``python -m sane.bench effort``: the offline driver and the benchmark's JSON on a synthetic street."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sane.bench import effort as bench
+from sane.bench.__main__ import main
+from sane.configurations import CONFIGURATIONS
+from sane.effort.run import effort_records
+from sane.errors import InputError
+from sane.io import load_dataset, write_json_scene
+from sane.synthetic import SyntheticConfig, make_scene
+
+KEYS = {"actions_per_object", "seconds_per_object", "mean_iou", "recall_50", "per_class"}
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory):
+    """Four frames of a seeded synthetic street (moving ego, moving and parked objects)."""
+    folder = tmp_path_factory.mktemp("street")
+    write_json_scene(folder / "scene.json", make_scene(SyntheticConfig(seed=0, n_frames=4)),
+                     points_dir=folder / "points")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def result(street, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out") / "effort.json"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["effort", "--data", str(street), "--json", str(out)]) == 0
+    line = json.loads(printed.getvalue().strip().splitlines()[-1])  # one JSON object, the last line
+    assert json.loads(out.read_text()) == line
+    return line
+
+
+def test_json_keys(result):
+    assert {"objects", "target", "configurations", "speedup_actions", "failures", "goals"} <= set(result)
+    assert result["target"] == 0.7 and result["objects"] > 20
+    assert list(result["configurations"]) == list(CONFIGURATIONS)
+    for conf in result["configurations"].values():
+        assert KEYS <= set(conf)
+        assert conf["objects"] == result["objects"]
+        assert conf["reached"] >= 0.9  # the edits get nearly every object to the target
+        assert conf["actions_per_object"] >= 1.0  # every object costs at least its assist
+        assert "Car" in conf["per_class"] and KEYS - {"per_class"} <= set(conf["per_class"]["Car"])
+    base, full = result["configurations"]["baseline"], result["configurations"]["full"]
+    assert result["speedup_actions"] == pytest.approx(base["actions_per_object"] / full["actions_per_object"], rel=1e-2)
+
+
+def test_each_configuration_uses_only_its_assists(result):
+    conf = result["configurations"]
+    assert conf["baseline"]["assists"]["oneclick"] == conf["baseline"]["assists"]["proposal"] == 0
+    assert conf["oneclick"]["assists"]["oneclick"] > 0 and conf["oneclick"]["assists"]["proposal"] == 0
+    assert conf["full"]["assists"]["proposal"] > 0
+    assert conf["baseline"]["assists"]["carry"] > 0  # later frames of a track are carried (by copy)
+    assert "accept" not in conf["baseline"]["actions_by_kind"]
+
+
+def test_tracking_assists_save_work_on_a_moving_street(result):
+    """The ego drives 8 m/s: copied boxes need a drag each frame, tracked ones far less."""
+    conf = result["configurations"]
+    assert conf["guided"]["actions_per_object"] < conf["baseline"]["actions_per_object"]
+    seconds = {name: c["seconds_per_object"] for name, c in conf.items()}
+    assert seconds["guided"] < seconds["motion"] < seconds["baseline"]
+    assert conf["full"]["seconds_per_object"] < conf["baseline"]["seconds_per_object"]
+    carry = result["failures"]["guided"]["carry"]
+    assert carry["ok"] > result["failures"]["baseline"]["carry"]["ok"]
+    assert {"by_class", "by_range", "by_age", "by_gap"} <= set(carry)
+
+
+def test_same_seed_same_records(street):
+    a, _ = effort_records(load_dataset(street), ["baseline", "guided"], seed=3)
+    b, _ = effort_records(load_dataset(street), ["baseline", "guided"], seed=3)
+    c, _ = effort_records(load_dataset(street), ["baseline", "guided"], seed=4)
+    assert a == b and a != c
+    assert all(r["iou"] >= 0 and r["actions"] >= 1 for r in a)
+
+
+def test_bad_options(street):
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    with pytest.raises(InputError):
+        bench.run(parser.parse_args(["--data", str(street), "--configurations", "teleport"]))
+    with pytest.raises(InputError):
+        bench.run(parser.parse_args(["--data", str(street), "--target", "1.5"]))
+
+
+def test_the_offline_driver_loads_no_torch_until_proposals_are_made():
+    code = "import sys, sane.effort.run, sane.bench.effort; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_kitti_tracking(kitti_tracking_dir):
+    """On the real KITTI tracking sample the guided tracker saves actions over the motion model."""
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = ["--data", str(kitti_tracking_dir), "--configurations", "baseline,motion,guided"]
+    out = bench.run(parser.parse_args(args))
+    conf = out["configurations"]
+    assert out["objects"] > 30
+    assert conf["guided"]["actions_per_object"] < conf["motion"]["actions_per_object"]
+    assert conf["guided"]["seconds_per_object"] < conf["baseline"]["seconds_per_object"]
