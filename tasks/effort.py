@@ -6,7 +6,7 @@ The browser records one ``action`` event for every user action that creates or c
 - ``key``: an edit key press (move, rotate, resize, lock, delete, re-fit, height, undo, redo; the
   button of such an action too), each press counted even when the tool saves several as one write;
 - ``drag``: the end of a drag that changed a box (move, resize or rotate in a 2D view);
-- ``click``: a one-click click that made a box;
+- ``click``: a one-click click (also one that found no object: the annotator made it);
 - ``draw``: a box drawn by hand;
 - ``accept``: accepting a proposal (Enter), or all shown ones at once (Shift+P, one action);
 - ``carry``: carrying boxes to the next frame (→/N, or T), one action for all boxes carried;

@@ -2,14 +2,22 @@
 
 The simulated annotator (``sane.effort.policy``) annotates every scored object of every reference
 track of DIR under each configuration (``sane.configurations``), the engine giving the assists
-(``sane.effort.run``). Per configuration: ``actions_per_object`` (actions until the BEV IoU with
-what the annotator sees reaches ``--target``: the 3D-box counterpart of NoC@85 in interactive
-segmentation), ``seconds_per_object`` (the KLM time model, ``sane.effort.costs``; frame changes
-are counted apart, in ``frame_seconds``), the final ``mean_iou`` and recalls against the reference
-(the shared protocol), and the same per class. ``speedup_actions`` = actions(baseline) /
-actions(full). ``failures``: per configuration and assist, how often the assist's box was not
-already good enough (``ok``: it reached the target with no edit), by class, range band and track
-age (frames the track already had a box), with the actions it cost.
+(``sane.effort.run``). Per configuration:
+
+- ``actions_per_object``: actions until the BEV IoU with what the annotator sees reaches
+  ``--target`` (the 3D-box counterpart of NoC@85 in interactive segmentation), counted as the tool
+  records them (``tasks.effort``): the frame change's carry key is one action shared by the boxes
+  it carried. ``policy_actions_per_object`` counts the policy's own steps, a per-object select of
+  a carried box included.
+- ``seconds_per_object``: the KLM time model (``sane.effort.costs``); frame changes are counted
+  apart, in ``frame_seconds``.
+- the final ``mean_iou`` and recalls against the reference (the shared protocol), and all of it
+  per class.
+
+``speedup_actions`` = actions(baseline) / actions(full). ``failures``: per configuration and
+assist, how often the assist's box was not already good enough (``ok``: it reached the target with
+no edit), by class, range band and track age (frames the track already had a box), with the
+actions it cost.
 """
 
 from __future__ import annotations
@@ -63,7 +71,8 @@ def _effort(recs: list[dict]) -> dict:
     iou = summarize_ious([r["iou"] for r in recs])
     return {
         "objects": len(recs),
-        "actions_per_object": _mean([r["actions"] for r in recs]),
+        "actions_per_object": _mean([r["tool_actions"] for r in recs]),
+        "policy_actions_per_object": _mean([r["actions"] for r in recs]),
         "seconds_per_object": _mean([r["seconds"] for r in recs]),
         "mean_iou": round(iou["mean_iou"], 4), "std_iou": round(iou["std_iou"], 4),
         "recall_50": round(iou["recall_50"], 4), "recall_70": round(iou["recall_70"], 4),
@@ -86,7 +95,7 @@ def _breakdown(recs: list[dict], key) -> dict:
     for r in recs:
         groups.setdefault(key(r), []).append(r)
     return {k: {"n": len(g), "ok": _mean([r["start_iou_seen"] >= r["target"] for r in g]),
-                "start_iou": _mean([r["start_iou_seen"] for r in g]), "actions": _mean([r["actions"] for r in g])}
+                "start_iou": _mean([r["start_iou_seen"] for r in g]), "actions": _mean([r["tool_actions"] for r in g])}
             for k, g in sorted(groups.items())}
 
 

@@ -99,9 +99,11 @@ def draw_rectangle(x0: float, y0: float, x1: float, y1: float, z: float, h: floa
 
     The long side becomes the length; yaw is 0 when the rectangle is wider in x, else pi/2. The
     tool then takes the height from the points under the footprint (tools.js createDrawn); the
-    caller passes that height and centre z.
+    caller passes that height and centre z. No side is below MIN_SIDE: the tool makes none smaller
+    (and the server refuses a box under 0.05 m), so a slip of the hand on a thin object still gives
+    a box the annotator then widens.
     """
-    dx, dy = abs(x1 - x0), abs(y1 - y0)
+    dx, dy = max(abs(x1 - x0), MIN_SIDE), max(abs(y1 - y0), MIN_SIDE)
     yaw = 0.0 if dx >= dy else float(wrap_yaw(np.pi / 2))
     return np.array([(x0 + x1) / 2, (y0 + y1) / 2, z, max(dx, dy), min(dx, dy), h, yaw])
 

@@ -202,9 +202,21 @@ def _annotate_frame(state, scene, prev, cur, params, rng_key, target, budget, pr
         if obj.track >= 0:
             final[obj.track] = trace.box
             age[obj.track] = n_before + 1
+    _share_the_carry_key(records)
     state.history = {t: h for t, h in state.history.items() if t in final}
     state.final, state.age = final, age
     return records
+
+
+def _share_the_carry_key(records: list[dict]) -> None:
+    """``tool_actions``: the actions as the tool records them (``tasks.effort``, Table 2). The frame
+    change's carry key is one action for every box it carried, so each carried object counts its
+    share of it; selecting the carried box (the policy's per-object carry step, 0.28 s of Tab) is
+    not an action the tool records. ``actions`` stays the policy's own count."""
+    carried = [r for r in records if r["kinds"].get("carry")]
+    for r in records:
+        n = r["kinds"].get("carry", 0)
+        r["tool_actions"] = r["actions"] - n + (1.0 / len(carried) if n else 0.0)
 
 
 def effort_records(scenes, configurations=None, *, profile="skilled", seed: int = 0,

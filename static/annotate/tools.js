@@ -53,7 +53,7 @@ export class BoxTools {
     const timing = performance.getEntriesByType("resource").filter((e) => e.name.endsWith(`/frames/${frame}/oneclick/`)).pop();
     if (timing && timing.responseStart) metrics.oneclick_wait_ms.push(timing.responseStart - timing.requestStart);
     performance.clearResourceTimings();
-    if (!res.ok) { toast(`One-click: ${res.reason}.`); return; }
+    if (!res.ok) { app.action("click", null, { found: false }); toast(`One-click: ${res.reason}.`); return; }
     const cls = res.class_name && app.ontology.includes(res.class_name) ? res.class_name : app.lastClass;
     const uid = app.create({ frame, track_id: app.store.nextTrackId(), class_name: cls, source: "one_click", locked: false,
                              deleted: false, box: res.box }, "one-click");
