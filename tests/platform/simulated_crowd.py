@@ -29,8 +29,10 @@ FRAMES = 2  # one task over the whole synthetic scene (so the offline driver see
 CONFIGURATIONS = ["baseline", "full"]
 WORKERS = 3
 PROFILE = "skilled"
-# With this seed the policy needs more actions per object with baseline (worker 0, seed 2) than with
-# full (worker 1, seed 3) on this scene: 1.80 against 1.45 (``sane.effort.run`` gives the same).
+# Chosen, not typical: with this seed the policy needs more actions per object with baseline (worker 0,
+# seed 2) than with full (worker 1, seed 3) on this 2-frame scene (``sane.effort.run`` gives the same);
+# over seeds it holds about half the time here (skilled), and the effort benchmark shows full costing
+# more actions than baseline on one-frame KITTI folders: the README's effort section says why.
 SEED = 2
 
 
