@@ -85,6 +85,7 @@ MIDDLEWARE = [
     "django.contrib.auth.middleware.AuthenticationMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    "tasks.api.errors.JSONErrorMiddleware",  # /api/ errors as JSON, never Django's HTML pages
 ]
 
 if PRODUCTION:  # whitenoise serves collected static files; runserver serves them in development
@@ -180,7 +181,8 @@ STORAGES = {
 }
 
 # --- Celery -----------------------------------------------------------------------------------
-# No broker configured: jobs run in-process, eagerly (the embedded default, `make demo`).
+# No broker configured: jobs run in-process, eagerly (the embedded default, `make demo`); the admin's
+# precompute action runs them in a background thread (tasks.jobs.queue_precompute).
 REDIS_URL = os.environ.get("REDIS_URL", "")
 CELERY_BROKER_URL = os.environ.get("CELERY_BROKER_URL", "")
 CELERY_TASK_ALWAYS_EAGER = not CELERY_BROKER_URL
@@ -189,12 +191,33 @@ _redis_results = REDIS_URL or (CELERY_BROKER_URL if CELERY_BROKER_URL.startswith
 CELERY_RESULT_BACKEND = os.environ.get("CELERY_RESULT_BACKEND", _redis_results or "django-db")
 CELERY_RESULT_EXTENDED = True
 
+# --- cache (the API's rate-limit counters) ----------------------------------------------------
+# Redis when REDIS_URL is set, so every gunicorn worker shares one count; local memory otherwise.
+CACHES = {"default": {"BACKEND": "django.core.cache.backends.redis.RedisCache", "LOCATION": REDIS_URL,
+                      "KEY_PREFIX": "sane"}
+          if REDIS_URL else {"BACKEND": "django.core.cache.backends.locmem.LocMemCache", "LOCATION": "sane"}}
+
+# --- limits of the tool's costly endpoints (tasks/api/throttles.py, tasks/actions/annotation/engine.py)
+# Requests per capability link (or per logged-in user) and per scope; "" turns a scope's limit off.
+SANE_API_RATES = {
+    "oneclick": os.environ.get("SANE_RATE_ONECLICK", "120/min"),  # one-click, re-fit and height, together
+    "track": os.environ.get("SANE_RATE_TRACK", "60/min"),
+    "sync": os.environ.get("SANE_RATE_SYNC", "360/min"),
+}
+# Boxes to carry and obstacles in one track request: more than any real frame holds.
+SANE_TRACK_MAX_BOXES = int(os.environ.get("SANE_TRACK_MAX_BOXES", "200"))
+SANE_TRACK_MAX_OBSTACLES = int(os.environ.get("SANE_TRACK_MAX_OBSTACLES", "200"))
+
 # --- REST API ---------------------------------------------------------------------------------
 REST_FRAMEWORK = {
     "DEFAULT_SCHEMA_CLASS": "drf_spectacular.openapi.AutoSchema",
     "DEFAULT_AUTHENTICATION_CLASSES": ["rest_framework.authentication.SessionAuthentication"],
     "DEFAULT_PERMISSION_CLASSES": ["rest_framework.permissions.IsAuthenticated"],
+    # every API error as {"detail": "...", "errors": {...}} (tasks.api.errors)
+    "EXCEPTION_HANDLER": "tasks.api.errors.exception_handler",
 }
+# request bodies: at most 2.5 MB (the API answers 413 above; the tool's sync batches are far smaller)
+DATA_UPLOAD_MAX_MEMORY_SIZE = 2_621_440
 SPECTACULAR_SETTINGS = {
     "TITLE": "SAnE platform API",
     "DESCRIPTION": "LiDAR 3D box annotation: scenes, frames, one-click, tracking, QA.",
@@ -214,6 +237,9 @@ SANE_DATA_DIR = os.environ.get("SANE_DATA_DIR", str(BASE_DIR.parent / "shared" /
 # ("" = sane.proposals.MIN_SHOWN_SCORE).
 SANE_PROPOSAL_SCORER = os.environ.get("SANE_PROPOSAL_SCORER", "").strip()
 SANE_PROPOSAL_MIN_SCORE = os.environ.get("SANE_PROPOSAL_MIN_SCORE", "").strip()
+# Import limits (sane.io.limits.ReadLimits), checked before a point file is read whole.
+SANE_MAX_POINTS_PER_FRAME = int(os.environ.get("SANE_MAX_POINTS_PER_FRAME", "2000000"))
+SANE_MAX_POINT_FILE_BYTES = int(os.environ.get("SANE_MAX_POINT_FILE_BYTES", str(200 * 1024 * 1024)))
 
 # --- security (production) --------------------------------------------------------------------
 if PRODUCTION:

@@ -1,11 +1,13 @@
-from django.conf import settings
-from django.conf.urls.static import static
 from django.contrib import admin
 from django.urls import include, path
 from drf_spectacular.views import SpectacularAPIView, SpectacularSwaggerView
 
 from sane_platform import views
 
+# Stored files (MEDIA_ROOT: raw points, payloads, segmentations, exports) are never served as
+# public URLs, in any profile: the tool reads a frame's points through the API
+# (/api/assignments/<id>/frames/<i>/points, its link or login checked) and the review page through
+# its staff-only view (/review/frame/<id>/points).
 urlpatterns = [
     path("", views.home, name="home"),
     path("healthz", views.healthz, name="healthz"),
@@ -16,5 +18,3 @@ urlpatterns = [
     path("", include("tasks.urls")),
     path("", include("workers.urls")),
 ]
-if settings.DEBUG:
-    urlpatterns += static(settings.MEDIA_URL, document_root=settings.MEDIA_ROOT)

@@ -9,13 +9,12 @@ from django.urls import path, reverse
 from django.utils.html import format_html
 
 from sane.errors import InputError
-from sane.io import load_dataset
 from sane.synthetic import SyntheticConfig, make_scene
 from tasks.actions.experiments import apply_to_tasks
-from tasks.actions.importing import LABEL_MODES, import_scenes
+from tasks.actions.importing import LABEL_MODES, import_scenes, load_for_import
 from tasks.actions.tasks import create_tasks_for_scene
 from tasks.admin_experiments import AssignmentForm, ExperimentInline
-from tasks.jobs import start_precompute
+from tasks.jobs import queue_precompute, runs_in_process
 from tasks.models import (
     AnnotationEvent,
     AnnotationTask,
@@ -83,7 +82,7 @@ class ProjectAdmin(admin.ModelAdmin):
             scenes = []
             try:
                 if form.cleaned_data["path"]:
-                    scenes.extend(load_dataset(form.cleaned_data["path"]))
+                    scenes.extend(load_for_import(form.cleaned_data["path"]))
                 if form.cleaned_data["synthetic"]:
                     n_frames = form.cleaned_data["synthetic_frames"] or 10
                     scenes.extend(make_scene(SyntheticConfig(seed=i, n_frames=n_frames))
@@ -123,9 +122,12 @@ class SceneAdmin(admin.ModelAdmin):
 
     @admin.action(description="Precompute segmentation, proposals and tracks")
     def precompute(self, request, queryset):
-        for scene in queryset:
-            start_precompute(scene)
-        self.message_user(request, f"precompute queued for {queryset.count()} scene(s)")
+        scenes = list(queryset)
+        for scene in scenes:
+            queue_precompute(scene)  # returns at once; with no broker a background thread runs the jobs
+        where = "running in the background" if runs_in_process() else "queued for the workers"
+        self.message_user(request, f"precompute of {len(scenes)} scene(s) {where}: status and progress show "
+                                   "in this list (reload it)")
 
     @admin.action(description="Create annotation tasks (frame ranges of the project's size)")
     def create_tasks(self, request, queryset):

@@ -5,7 +5,7 @@ A ``sane-scene`` file (UTF-8 JSON)::
     {"format": "sane-scene", "version": 1, "scene_id": "drive_0005",
      "frames": [
        {"frame_id": "000000",                  # required, a string
-        "points": "points/000000.bin",         # required, relative to the JSON file's folder
+        "points": "points/000000.bin",         # required, a file inside the JSON file's folder
         "points_format": ".bin",               # optional: suffix to read it as (see read_points)
         "index": 0,                            # optional: frame number (default: position)
         "pose": [[4 x 4]] | null,              # optional: world_from_lidar
@@ -21,6 +21,11 @@ The nuScenes ``boxes.json`` (``lidar_file``, ``objects`` with ``category``, ``bb
 [x, y, z, l, w, h, yaw] gravity-centre convention, ``num_lidar_pts``) is read as one single-frame
 scene; categories map to KITTI names (``NUSCENES_TO_KITTI``; anything else -> Misc) and the original
 category, num_lidar_pts, num_radar_pts and velocity stay in ``Labels.attrs``.
+
+With ``ReadLimits(json_inside_folder=True)`` (the platform's import) a scene may name only files
+inside its own folder (subfolders included): an absolute path, a ``..`` component, or a symlink that
+resolves outside the folder is refused with ``InputError`` naming the entry. Point files are read
+with the ``ReadLimits`` given (default ``ReadLimits()``).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ import numpy as np
 from sane.boxes import as_boxes
 from sane.errors import InputError
 from sane.io.files import atomic_write
+from sane.io.limits import ReadLimits, limits_or_default
 from sane.io.pointcloud import SUFFIXES, read_points, write_points
 from sane.scene import Calibration, Frame, Labels, Scene
 
@@ -82,14 +88,14 @@ def kind_of(data: dict) -> str | None:
     return None
 
 
-def read_json(path) -> Scene:
-    """Either JSON kind -> one Scene (points load lazily)."""
+def read_json(path, limits: ReadLimits | None = None) -> Scene:
+    """Either JSON kind -> one Scene (points load lazily, within ``limits``)."""
     data = load_json(path)
     kind = kind_of(data)
     if kind == FORMAT:
-        return read_json_scene(path, data)
+        return read_json_scene(path, data, limits=limits)
     if kind == "nuscenes":
-        return read_nuscenes_boxes(path, data)
+        return read_nuscenes_boxes(path, data, limits=limits)
     raise InputError(f"JSON is neither format {FORMAT!r} nor a nuScenes boxes.json", path)
 
 
@@ -121,13 +127,44 @@ def _matrix(value, shape, path, where):
     return m
 
 
-def _points_loader(base: str, rel, fmt, path, where):
+def inside_folder(base, full) -> bool:
+    """Whether ``full`` resolves (symlinks followed) to something inside the folder ``base``."""
+    root = os.path.realpath(base)
+    real = os.path.realpath(full)
+    return real != root and os.path.commonpath([root, real]) == root
+
+
+def _inside(base: str, full: str, rel: str, key: str, path, where: str) -> None:
+    """Refuse ``full`` unless it resolves (symlinks followed) inside the folder ``base``."""
+    if not inside_folder(base, full):
+        real = os.path.realpath(full)
+        raise InputError(f"{where}: {key!r} entry {rel!r} resolves outside the scene's folder "
+                         f"(to {real}); a scene may name only files inside its own folder", path)
+
+
+def _read_inside(base: str, full: str, rel: str, key: str, path, where: str, fmt, limits):
+    if limits_or_default(limits).json_inside_folder:
+        _inside(base, full, rel, key, path, where)  # again: a link may have changed since the scan
+    return read_points(full, fmt=fmt, limits=limits)
+
+
+def _points_loader(base: str, rel, fmt, path, where, key: str = "points",
+                   limits: ReadLimits | None = None):
     if not isinstance(rel, str) or not rel:
-        raise InputError(f"{where}: 'points' must be a file path", path)
+        raise InputError(f"{where}: {key!r} must be a file path", path)
     if fmt is not None and fmt not in SUFFIXES:
         raise InputError(f"{where}: points_format must be one of {SUFFIXES}", path)
     full = os.path.normpath(os.path.join(base, rel))
-    return full, functools.partial(read_points, full, fmt=fmt)
+    if not limits_or_default(limits).json_inside_folder:
+        return full, functools.partial(read_points, full, fmt=fmt, limits=limits)
+    if os.path.isabs(rel) or rel.startswith(("/", "\\")):
+        raise InputError(f"{where}: {key!r} entry {rel!r} is an absolute path; a scene may name "
+                         "only files inside its own folder", path)
+    if ".." in rel.replace("\\", "/").split("/"):
+        raise InputError(f"{where}: {key!r} entry {rel!r} climbs out with '..'; a scene may name "
+                         "only files inside its own folder", path)
+    _inside(base, full, rel, key, path, where)
+    return full, functools.partial(_read_inside, base, full, rel, key, path, where, fmt, limits)
 
 
 def _box_array(boxes, path, where) -> np.ndarray:
@@ -179,8 +216,8 @@ def _boxes(items, path, where) -> Labels:
     return Labels(arr, classes, np.array(ids, dtype=np.int64), out_attrs)
 
 
-def read_json_scene(path, data: dict | None = None) -> Scene:
-    """A ``sane-scene`` JSON file -> Scene."""
+def read_json_scene(path, data: dict | None = None, limits: ReadLimits | None = None) -> Scene:
+    """A ``sane-scene`` JSON file -> Scene (points read within ``limits``)."""
     path = os.fspath(path)
     data = load_json(path) if data is None else data
     if data.get("format") != FORMAT:
@@ -203,7 +240,7 @@ def read_json_scene(path, data: dict | None = None) -> Scene:
         if not isinstance(frame_id, (str, int)) or isinstance(frame_id, bool):
             raise InputError(f"{where}: 'frame_id' must be a string", path)
         source, loader = _points_loader(base, _need(fr, "points", path, where),
-                                        fr.get("points_format"), path, where)
+                                        fr.get("points_format"), path, where, limits=limits)
         labels = _boxes(fr.get("boxes", []), path, where)
         dontcare = fr.get("dontcare")
         if dontcare:
@@ -239,13 +276,15 @@ def read_json_scene(path, data: dict | None = None) -> Scene:
     return Scene(scene_id, LAYOUT, frames, source=path)
 
 
-def read_nuscenes_boxes(path, data: dict | None = None) -> Scene:
+def read_nuscenes_boxes(path, data: dict | None = None,
+                        limits: ReadLimits | None = None) -> Scene:
     """The nuScenes sample's ``boxes.json`` -> a one-frame Scene with KITTI class names."""
     path = os.fspath(path)
     data = load_json(path) if data is None else data
     base = os.path.dirname(os.path.abspath(path))
     lidar = _need(data, "lidar_file", path, "boxes.json")
-    source, _ = _points_loader(base, lidar, None, path, "boxes.json")
+    source, loader = _points_loader(base, lidar, None, path, "boxes.json", key="lidar_file",
+                                    limits=limits)
     objects = _need(data, "objects", path, "boxes.json")
     if not isinstance(objects, list):
         raise InputError("'objects' must be a list", path)
@@ -284,7 +323,7 @@ def read_nuscenes_boxes(path, data: dict | None = None) -> Scene:
     ts = _finite_number(data.get("timestamp"))
     scene_id = os.path.basename(base) or "nuscenes"
     frame_id = str(data.get("sample_token") or os.path.basename(source).split(".")[0])
-    frame = Frame(scene_id, 0, frame_id, functools.partial(read_points, source), labels=labels,
+    frame = Frame(scene_id, 0, frame_id, loader, labels=labels,
                   pose=pose, timestamp=ts, source=source)
     return Scene(scene_id, LAYOUT, [frame], source=path)
 

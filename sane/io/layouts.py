@@ -15,7 +15,9 @@
 - ``json``: a ``.json`` file, or the ``sane-scene`` / nuScenes ``boxes.json`` files in ``DIR``.
 
 Labels and calibrations are read eagerly (small); a folder with labels for some frames must have
-them for all. Anything unrecognised raises ``InputError`` naming the folder and what was looked for.
+them for all. Point files are read with the ``ReadLimits`` given (default ``ReadLimits()``: at most
+2,000,000 points and 200 MiB per file), checked before a file is read whole. Anything unrecognised
+raises ``InputError`` naming the folder and what was looked for.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from sane.io.kitti import (
     read_rt,
     velo_from_imu,
 )
+from sane.io.limits import ReadLimits
 from sane.io.oxts import imu_to_lidar_poses, oxts_to_imu_poses, read_oxts, read_raw_oxts
 from sane.io.pointcloud import read_points
 from sane.io.tracklets import read_tracklets
@@ -105,25 +108,28 @@ def detect_layout(path) -> tuple[str, Path]:
     raise InputError(f"no supported data layout found; looked for {LOOKED_FOR}", p)
 
 
-def load_dataset(path) -> list[Scene]:
-    """Every scene of a data folder (or a JSON scene file), its layout detected."""
+def load_dataset(path, limits: ReadLimits | None = None) -> list[Scene]:
+    """Every scene of a data folder (or a JSON scene file), its layout detected.
+
+    ``limits``: the most points per frame and bytes per point file (default ``ReadLimits()``).
+    """
     layout, root = detect_layout(path)
     if layout == "kitti-tracking":
-        return load_kitti_tracking(root)
+        return load_kitti_tracking(root, limits)
     if layout == "kitti-object":
-        return [load_kitti_object(root)]
+        return [load_kitti_object(root, limits)]
     if layout == "kitti-raw":
-        return [load_kitti_raw(d) for d in _raw_drives(root)]
+        return [load_kitti_raw(d, limits) for d in _raw_drives(root)]
     if root.is_file():
-        return [json_scene.read_json(root)]
-    return [json_scene.read_json(p) for p in _json_files(root)]
+        return [json_scene.read_json(root, limits)]
+    return [json_scene.read_json(p, limits) for p in _json_files(root)]
 
 
-def _loader(path: Path):
-    return functools.partial(read_points, str(path))
+def _loader(path: Path, limits: ReadLimits | None = None):
+    return functools.partial(read_points, str(path), limits=limits)
 
 
-def load_kitti_object(root) -> Scene:
+def load_kitti_object(root, limits: ReadLimits | None = None) -> Scene:
     root = Path(root)
     bins = _bins(root / "velodyne")
     if not bins:
@@ -142,7 +148,7 @@ def load_kitti_object(root) -> Scene:
             calib = read_kitti_calib(_must(calib_dir / f"{stem}.txt", "calibration file"))
         if label_dir.is_dir():
             labels = read_kitti_object_labels(_must(label_dir / f"{stem}.txt", "label file"), calib)
-        frames.append(Frame(name, k, stem, _loader(b), labels=labels or Labels.empty(),
+        frames.append(Frame(name, k, stem, _loader(b, limits), labels=labels or Labels.empty(),
                             calib=calib, source=str(b)))
     return Scene(name, "kitti-object", frames, source=str(root))
 
@@ -153,13 +159,13 @@ def _must(path: Path, what: str) -> Path:
     return path
 
 
-def load_kitti_tracking(root) -> list[Scene]:
+def load_kitti_tracking(root, limits: ReadLimits | None = None) -> list[Scene]:
     root = Path(root)
     seqs = sorted(d for d in (root / "velodyne").iterdir() if d.is_dir() and _bins(d))
-    return [_tracking_scene(root, d.name) for d in seqs]
+    return [_tracking_scene(root, d.name, limits) for d in seqs]
 
 
-def _tracking_scene(root: Path, seq: str) -> Scene:
+def _tracking_scene(root: Path, seq: str, limits: ReadLimits | None = None) -> Scene:
     bins = _bins(root / "velodyne" / seq)
     numbered = sorted((frame_number(b), b) for b in bins)
     label_path = root / "label_02" / f"{seq}.txt"
@@ -180,7 +186,8 @@ def _tracking_scene(root: Path, seq: str) -> Scene:
                              oxts_path)
         poses = imu_to_lidar_poses(oxts_to_imu_poses(oxts), velo_from_imu(calib, calib_path))
     frames = [
-        Frame(seq, n, b.name[: -len(".bin")], _loader(b), labels=labels.get(n, Labels.empty()),
+        Frame(seq, n, b.name[: -len(".bin")], _loader(b, limits),
+              labels=labels.get(n, Labels.empty()),
               pose=None if poses is None else poses[n], timestamp=TRACKING_DT * n, calib=calib,
               source=str(b))
         for n, b in numbered
@@ -210,7 +217,7 @@ def _raw_timestamps(path: Path) -> dict[int, float]:
     return {k: s - stamps[0] for k, s in enumerate(stamps)}
 
 
-def load_kitti_raw(drive) -> Scene:
+def load_kitti_raw(drive, limits: ReadLimits | None = None) -> Scene:
     drive = Path(drive)
     name = drive.name
     bins = _bins(drive / "velodyne_points" / "data")
@@ -234,7 +241,8 @@ def load_kitti_raw(drive) -> Scene:
     ts_path = drive / "velodyne_points" / "timestamps.txt"
     stamps = _raw_timestamps(ts_path) if ts_path.is_file() else {}
     frames = [
-        Frame(name, n, b.name[: -len(".bin")], _loader(b), labels=labels.get(n, Labels.empty()),
+        Frame(name, n, b.name[: -len(".bin")], _loader(b, limits),
+              labels=labels.get(n, Labels.empty()),
               pose=None if poses is None else poses[n],
               timestamp=stamps.get(n, TRACKING_DT * n), calib=calib, source=str(b))
         for n, b in numbered

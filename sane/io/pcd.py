@@ -17,11 +17,13 @@ normalises it. Every defect raises ``InputError`` naming the file.
 from __future__ import annotations
 
 import io
+import os
 
 import numpy as np
 
 from sane.errors import InputError
 from sane.io import lzf
+from sane.io.limits import ReadLimits, limits_or_default
 
 INTENSITY_FIELDS = ("intensity", "reflectance", "i")
 DATA_KINDS = ("ascii", "binary", "binary_compressed")
@@ -115,17 +117,28 @@ def _pick(names) -> list[int | None]:
     return idx + [inten]
 
 
-def read_pcd(path) -> tuple[np.ndarray, np.ndarray, np.dtype | None]:
-    """(N, 3) float64 xyz, (N,) float64 raw intensity, and the intensity field's dtype (or None)."""
+def read_pcd(path, limits: ReadLimits | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.dtype | None]:
+    """(N, 3) float64 xyz, (N,) float64 raw intensity, and the intensity field's dtype (or None).
+
+    The header is read first: its point count and the file size are checked against ``limits``
+    before the data is read.
+    """
+    limits = limits_or_default(limits)
     try:
         with open(path, "rb") as fh:
-            raw = fh.read()
+            size = os.fstat(fh.fileno()).st_size
+            head = fh.read(_MAX_HEADER)
+            if not head:
+                raise InputError("PCD file is empty", path)
+            header, start = _parse_header(head, path)
+            names, dtypes, counts, n, kind = _layout(header, path)
+            limits.check_points(n, path)
+            limits.check_bytes(size, path)
+            raw = head + fh.read(max(0, limits.max_file_bytes + 1 - len(head)))
     except OSError as exc:
         raise InputError(f"cannot read PCD file: {exc.strerror or exc}", path) from None
-    if not raw:
-        raise InputError("PCD file is empty", path)
-    header, start = _parse_header(raw, path)
-    names, dtypes, counts, n, kind = _layout(header, path)
+    limits.check_bytes(len(raw), path)  # a file that grew since its stat
     body = raw[start:]
     picks = _pick(names)
     columns: list[np.ndarray | None] = []
@@ -141,7 +154,7 @@ def read_pcd(path) -> tuple[np.ndarray, np.ndarray, np.dtype | None]:
         rec = np.frombuffer(body, dtype=record, count=n)
         columns = [None if k is None else rec[f"f{k}"][:, 0].astype(np.float64) for k in picks]
     else:
-        columns = _compressed_columns(body, dtypes, counts, n, picks, path)
+        columns = _compressed_columns(body, dtypes, counts, n, picks, path, limits)
     xyz = np.column_stack(columns[:3]) if n else np.zeros((0, 3))
     if columns[3] is None:
         return xyz, np.zeros(n), None
@@ -165,7 +178,7 @@ def _ascii_columns(body, dtypes, counts, n, picks, path):
     return [None if k is None else values[:, offsets[k]] for k in picks]
 
 
-def _compressed_columns(body, dtypes, counts, n, picks, path):
+def _compressed_columns(body, dtypes, counts, n, picks, path, limits: ReadLimits):
     if len(body) < 8:
         raise InputError("PCD binary_compressed data truncated (no size words)", path)
     csize, usize = (int(v) for v in np.frombuffer(body[:8], dtype="<u4"))
@@ -179,6 +192,7 @@ def _compressed_columns(body, dtypes, counts, n, picks, path):
             f"PCD binary_compressed data truncated: {len(body) - 8} of {csize} bytes", path)
     if usize > max(csize, 1) * _MAX_LZF_RATIO:
         raise InputError("PCD binary_compressed sizes are inconsistent", path)
+    limits.check_bytes(usize, path, what="PCD binary_compressed data (uncompressed)")
     try:
         data = lzf.decompress(body[8 : 8 + csize], usize)
     except ValueError as exc:

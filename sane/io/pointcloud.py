@@ -15,7 +15,9 @@ source (KITTI .bin, .npy, float PCD fields) is kept when its maximum is <= 1 and
 0-255 and divided by 255; finally values are clipped to [0, 1]. A missing intensity is 0.
 
 Every defect of a file (size, shape, NaN/inf, header, truncation, no points, unknown suffix) raises
-``InputError`` naming the file; no other exception escapes on bad bytes.
+``InputError`` naming the file; no other exception escapes on bad bytes. ``limits``
+(``sane.io.limits.ReadLimits``, defaults 2,000,000 points and 200 MiB) are checked before the file
+is read whole: the point count from the size (``.bin``), the header (``.pcd``) or the shape (``.npy``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 from sane.errors import InputError
 from sane.io import pcd
 from sane.io.files import atomic_write
+from sane.io.limits import ReadLimits, limits_or_default
 
 SUFFIXES = (".pcd.bin", ".bin", ".npy", ".pcd")
 
@@ -63,7 +66,8 @@ def _finish(xyz, intensity, path, drop_nonfinite: bool) -> np.ndarray:
     return np.column_stack([xyz, intensity]).astype(np.float32)
 
 
-def _read_bin(path, columns: int, scale_255: bool, drop_nonfinite: bool) -> np.ndarray:
+def _read_bin(path, columns: int, scale_255: bool, drop_nonfinite: bool,
+              limits: ReadLimits) -> np.ndarray:
     size = _size(path)
     width = 4 * columns
     if size % width:
@@ -72,6 +76,8 @@ def _read_bin(path, columns: int, scale_255: bool, drop_nonfinite: bool) -> np.n
         raise InputError(
             f"file size {size} bytes is not a multiple of {width} ({columns} float32 values per "
             f"point){hint}", path)
+    limits.check_points(size // width, path)
+    limits.check_bytes(size, path)
     try:
         arr = np.fromfile(path, dtype="<f4").reshape(-1, columns)
     except (OSError, ValueError) as exc:
@@ -90,7 +96,7 @@ def _size(path) -> int:
     return size
 
 
-def _read_npy(path, drop_nonfinite: bool) -> np.ndarray:
+def _read_npy(path, drop_nonfinite: bool, limits: ReadLimits) -> np.ndarray:
     size = _size(path)
     try:
         with open(path, "rb") as fh:
@@ -107,6 +113,8 @@ def _read_npy(path, drop_nonfinite: bool) -> np.ndarray:
     need = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize if shape else dtype.itemsize
     if size - offset < need:
         raise InputError(f".npy data truncated: {size - offset} of {need} bytes", path)
+    limits.check_points(int(shape[0]) if shape else 1, path)
+    limits.check_bytes(size, path)
     try:
         arr = np.load(path, allow_pickle=False, mmap_mode="r")
         arr = np.array(arr)
@@ -146,14 +154,16 @@ def _norm_keep_nan(raw, dtype=None, scale_255: bool = False) -> np.ndarray:
 
 
 def read_points(path, *, columns: int | None = None, fmt: str | None = None,
-                drop_nonfinite: bool = False) -> np.ndarray:
+                drop_nonfinite: bool = False, limits: ReadLimits | None = None) -> np.ndarray:
     """Read a point file into float32 (N, 4) x, y, z, intensity in [0, 1].
 
     ``columns``: float32 values per point of a ``.bin`` file (default 4, or 5 for ``.pcd.bin``).
     ``fmt``: a suffix (``".bin"``, ``".pcd.bin"``, ``".npy"``, ``".pcd"``) overriding the name.
     ``drop_nonfinite``: drop points holding NaN/inf (PCL's "invalid point") instead of refusing.
+    ``limits``: the most points and file bytes accepted (default ``ReadLimits()``), checked first.
     """
     path = os.fspath(path)
+    limits = limits_or_default(limits)
     suffix = suffix_of("x" + fmt) if fmt else suffix_of(path)
     if not suffix:
         raise InputError(
@@ -162,11 +172,12 @@ def read_points(path, *, columns: int | None = None, fmt: str | None = None,
         raise InputError(f"columns must be an integer >= 3, got {columns!r}", path)
     if suffix in (".bin", ".pcd.bin"):
         cols = columns if columns is not None else (5 if suffix == ".pcd.bin" else 4)
-        return _read_bin(path, int(cols), scale_255=cols == 5, drop_nonfinite=drop_nonfinite)
+        return _read_bin(path, int(cols), scale_255=cols == 5, drop_nonfinite=drop_nonfinite,
+                         limits=limits)
     if suffix == ".npy":
         with np.errstate(all="ignore"):  # odd dtypes cast to NaN/inf, which _finish reports
-            return _read_npy(path, drop_nonfinite)
-    xyz, raw, dtype = pcd.read_pcd(path)
+            return _read_npy(path, drop_nonfinite, limits)
+    xyz, raw, dtype = pcd.read_pcd(path, limits)
     return _finish(xyz, _norm_keep_nan(raw, dtype), path, drop_nonfinite)
 
 

@@ -8,6 +8,7 @@ KITTI object sizes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 
 from sane.errors import InputError
@@ -191,7 +192,27 @@ class OneClickParams:
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputError(f"unknown one-click parameters: {unknown}")
-        return cls(**data)
+        defaults = cls()
+        for name, value in data.items():
+            default = getattr(defaults, name)
+            if isinstance(default, bool):
+                ok = isinstance(value, bool)
+            elif isinstance(default, (int, float)):
+                ok = (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                      and (isinstance(default, float) or isinstance(value, int)))
+            elif isinstance(default, str):
+                ok = isinstance(value, str)
+            elif isinstance(default, dict):
+                ok = isinstance(value, dict)
+            else:
+                ok = isinstance(value, (list, tuple))
+            if not ok:
+                raise InputError(f"one-click parameter {name} must be {type(default).__name__} like its "
+                                 f"default {default!r}, got {value!r}")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"bad one-click parameters: {exc}") from None
 
 
 @dataclass(frozen=True)

@@ -151,10 +151,14 @@ export class SyncQueue {
       this.failures = 0;
       this.lastError = "";
       this.inFlight = new Set();
+      // an op refused with 400 comes back in results (onResult shows it) and is dropped like the rest
       const sentOps = new Set(ops.map((o) => o.id)), sentEvents = new Set(events.map((e) => e.uid));
       this.ops = this.ops.filter((o) => !sentOps.has(o.id));
       this.events = this.events.filter((e) => !sentEvents.has(e.uid));
       this.persist();
+      // a refused event is dropped (it would be refused again), its reason shown in the save status
+      const refused = res.events_refused || [];
+      if (refused.length) this.lastError = `${refused.length} event(s) could not be saved: ${refused[0].detail}`;
       const byId = new Map(ops.map((o) => [o.id, o]));
       for (const r of res.results || []) this.handlers.onResult(r, byId.get(r.id));
       this.emit();

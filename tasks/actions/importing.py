@@ -3,19 +3,28 @@
 A scene is identified by a content hash of its frames (point bytes, poses and labels), so importing
 the same data twice is a no-op, and a broken file stops that scene with the file and the reason,
 leaving no rows and no stored files behind.
+
+Limits (settings ``SANE_MAX_POINTS_PER_FRAME``, ``SANE_MAX_POINT_FILE_BYTES``) are checked before a
+point file is read whole (``import_limits`` -> ``sane.io.ReadLimits``; read folders with
+``load_for_import``), and a JSON scene may name only files inside its own folder. The import checks
+both again on every scene it is given (synthetic ones and folders read elsewhere included).
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from django.conf import settings
 from django.core.files.storage import default_storage
 from django.db import transaction
 
 from sane.errors import InputError
+from sane.io import ReadLimits, load_dataset
+from sane.io.json_scene import inside_folder
 from sane.payload import encode_payload
 from sane.scene import Scene as EngineScene
 from tasks.actions.frames import points_to_bytes, save_file
@@ -30,6 +39,34 @@ class ImportResult:
     created: bool
     name: str
     error: str = ""
+
+
+def import_limits() -> ReadLimits:
+    """The engine's read limits from the settings; a JSON scene's files must lie in its folder."""
+    values = {}
+    for name in ("SANE_MAX_POINTS_PER_FRAME", "SANE_MAX_POINT_FILE_BYTES"):
+        value = getattr(settings, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InputError(f"setting {name} must be a positive integer, not {value!r}")
+        values[name] = value
+    return ReadLimits(max_points=values["SANE_MAX_POINTS_PER_FRAME"],
+                      max_file_bytes=values["SANE_MAX_POINT_FILE_BYTES"], json_inside_folder=True)
+
+
+def load_for_import(path) -> list[EngineScene]:
+    """``sane.io.load_dataset`` with the platform's limits (raises InputError)."""
+    return load_dataset(path, limits=import_limits())
+
+
+def _check_json_sources(scene: EngineScene) -> None:
+    """A JSON scene's frames must read files inside the JSON file's folder (whoever loaded it)."""
+    if scene.layout != "json" or not scene.source or not os.path.isfile(scene.source):
+        return
+    base = os.path.dirname(os.path.abspath(scene.source))
+    for frame in scene.frames:
+        if frame.source and not inside_folder(base, frame.source):
+            raise InputError(f"frame {frame.frame_id!r} names {frame.source}, outside the scene's "
+                             "folder; a scene may name only files inside its own folder", scene.source)
 
 
 def calib_to_json(calib) -> dict | None:
@@ -50,10 +87,11 @@ def _frame_digest(frame, points: np.ndarray) -> bytes:
     return h.digest()
 
 
-def _validate_points(points: np.ndarray, source: str) -> np.ndarray:
+def _validate_points(points: np.ndarray, source: str, limits: ReadLimits) -> np.ndarray:
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 4 or pts.shape[0] == 0:
         raise InputError(f"point cloud has shape {pts.shape}, expected (N>0, 4)", source)
+    limits.check_points(pts.shape[0], source)
     if not np.all(np.isfinite(pts[:, :4])):
         raise InputError("point cloud contains NaN or inf", source)
     return np.ascontiguousarray(pts[:, :4], dtype=np.float32)
@@ -65,10 +103,13 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
     if labels not in LABEL_MODES:
         raise InputError(f"--labels must be one of {LABEL_MODES}, not {labels!r}")
     # 1. read and validate everything before writing anything
+    limits = import_limits()
+    _check_json_sources(scene)
     loaded = []
     digest = hashlib.sha256(f"{scene.layout}|{scene.scene_id}|{labels}".encode())
     for frame in scene.frames:
-        points = _validate_points(frame.points, frame.source or f"{scene.scene_id}/{frame.frame_id}")
+        points = _validate_points(frame.points, frame.source or f"{scene.scene_id}/{frame.frame_id}",
+                                  limits)
         digest.update(_frame_digest(frame, points))
         loaded.append((frame, points))
         frame.drop_points()

@@ -94,6 +94,7 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
     """Link the frames' proposals into tracks and fill gaps with tracked proposals."""
     scene = Scene.objects.get(pk=scene_id)
     if PrecomputeRun.objects.filter(scene=scene, frame=None, step=TRACKS_STEP, model_version=version).exists():
+        mark_scene(scene_id, Scene.Status.READY, "", progress=1.0)  # a rerun: everything is there already
         return {"scene": scene_id, "skipped": True}
     started = time.perf_counter()
     frames = list(scene.frames.order_by("index"))
@@ -124,7 +125,8 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
             PrecomputeRun.objects.create(scene=scene, frame=None, step=TRACKS_STEP, model_version=version,
                                          seconds=time.perf_counter() - started,
                                          info={"tracks": int(linked.n_tracks)})
-    except IntegrityError:
+    except IntegrityError:  # another delivery of the same job finished first: the scene is ready
+        mark_scene(scene_id, Scene.Status.READY, "", progress=1.0)
         return {"scene": scene_id, "skipped": True}
     mark_scene(scene_id, Scene.Status.READY, "", progress=1.0)
     return {"scene": scene_id, "tracks": int(linked.n_tracks)}

@@ -7,11 +7,26 @@ in the ontology, frame in the assignment's range, sizes) happen in ``tasks.actio
 
 from __future__ import annotations
 
+import json
+import uuid
+
 from drf_spectacular.utils import extend_schema_field
 from rest_framework import serializers
 
 from tasks.actions.annotation import EDITABLE, FEATURES, SETTING_RULES, TRACKERS
+from tasks.api.errors import (
+    StrictBooleanField,
+    StrictCharField,
+    StrictFieldsMixin,
+    StrictFloatField,
+    StrictIntegerField,
+)
 from tasks.models import Box
+
+MAX_EVENTS = 1000  # events per request (the browser sends at most 300)
+MAX_OPS = 500  # box writes per sync request (the browser sends at most 100)
+MAX_DATA_KEYS = 50  # keys of an event's data
+MAX_DATA_BYTES = 4096  # an event's data, as JSON
 
 
 @extend_schema_field({"type": "string", "description": "copy, motion or guided (as the tracker setting)"})
@@ -23,9 +38,29 @@ class MethodField(serializers.ChoiceField):
         super().__init__(choices=TRACKERS, **kwargs)
 
 
+def _uuid_or_blank(value):
+    if value:
+        try:
+            uuid.UUID(str(value))
+        except ValueError:
+            raise serializers.ValidationError("must be a box uid (a UUID)") from None
+
+
+class BoundedDictField(serializers.DictField):
+    """A JSON object of at most MAX_DATA_KEYS keys and MAX_DATA_BYTES bytes."""
+
+    def to_internal_value(self, data):
+        value = super().to_internal_value(data)
+        if len(value) > MAX_DATA_KEYS:
+            raise serializers.ValidationError(f"at most {MAX_DATA_KEYS} keys")
+        if len(json.dumps(value)) > MAX_DATA_BYTES:
+            raise serializers.ValidationError(f"at most {MAX_DATA_BYTES} bytes as JSON")
+        return value
+
+
 def seven(**kwargs) -> serializers.ListField:
     """A box: [x, y, z, length, width, height, yaw] (metres, radians, LiDAR frame)."""
-    return serializers.ListField(child=serializers.FloatField(), min_length=7, max_length=7,
+    return serializers.ListField(child=StrictFloatField(), min_length=7, max_length=7,
                                  help_text="[x, y, z, length, width, height, yaw] in metres and radians, LiDAR frame",
                                  **kwargs)
 
@@ -44,29 +79,32 @@ class BoxStateSerializer(serializers.Serializer):
     updated_at = serializers.DateTimeField(allow_null=True)
 
 
-class BoxCreateSerializer(serializers.Serializer):
+class BoxCreateSerializer(StrictFieldsMixin, serializers.Serializer):
     uid = serializers.UUIDField(required=False, help_text="the client's id; resending the same create is harmless")
-    frame = serializers.IntegerField()
-    track_id = serializers.IntegerField(required=False, allow_null=True, help_text="omitted: a new track")
-    class_name = serializers.CharField(max_length=50)
+    frame = StrictIntegerField()
+    track_id = StrictIntegerField(required=False, allow_null=True, help_text="omitted: a new track")
+    class_name = StrictCharField(max_length=50)
     source = serializers.ChoiceField(choices=Box.Source.choices, default=Box.Source.MANUAL)
-    locked = serializers.BooleanField(default=False)
+    locked = StrictBooleanField(default=False)
     box = seven()
     client_time = serializers.DateTimeField(required=False, allow_null=True)
 
 
-class BoxUpdateSerializer(serializers.Serializer):
-    version = serializers.IntegerField(help_text="the version this change is based on; a stale one gets 409")
-    track_id = serializers.IntegerField(required=False)
-    class_name = serializers.CharField(required=False, max_length=50)
-    locked = serializers.BooleanField(required=False)
-    deleted = serializers.BooleanField(required=False, help_text="false restores a deleted box (undo)")
+class BoxUpdateSerializer(StrictFieldsMixin, serializers.Serializer):
+    version = StrictIntegerField(help_text="the version this change is based on; a stale one gets 409")
+    track_id = StrictIntegerField(required=False)
+    class_name = StrictCharField(required=False, max_length=50)
+    locked = StrictBooleanField(required=False)
+    deleted = StrictBooleanField(required=False, help_text="false restores a deleted box (undo)")
     box = seven(required=False)
     client_time = serializers.DateTimeField(required=False, allow_null=True)
 
 
 class ErrorSerializer(serializers.Serializer):
+    """Every error answer: one sentence, and for refused fields what each was refused for."""
+
     detail = serializers.CharField()
+    errors = serializers.DictField(required=False, help_text="field name: its problems (400 of refused fields)")
     current = BoxStateSerializer(required=False, allow_null=True, help_text="what the server holds (409)")
 
 
@@ -79,15 +117,15 @@ class FrameInfoSerializer(serializers.Serializer):
     points_url = serializers.CharField()
 
 
-class SettingsSerializer(serializers.Serializer):
-    oneclick_radius = serializers.FloatField(required=False, min_value=SETTING_RULES["oneclick_radius"][1],
+class SettingsSerializer(StrictFieldsMixin, serializers.Serializer):
+    oneclick_radius = StrictFloatField(required=False, min_value=SETTING_RULES["oneclick_radius"][1],
                                              max_value=SETTING_RULES["oneclick_radius"][2])
     tracker = serializers.ChoiceField(choices=TRACKERS, required=False)
-    point_size = serializers.FloatField(required=False, min_value=SETTING_RULES["point_size"][1],
+    point_size = StrictFloatField(required=False, min_value=SETTING_RULES["point_size"][1],
                                         max_value=SETTING_RULES["point_size"][2])
     color_mode = serializers.ChoiceField(choices=SETTING_RULES["color_mode"][1], required=False)
-    show_proposals = serializers.BooleanField(required=False)
-    show_unlikely_proposals = serializers.BooleanField(
+    show_proposals = StrictBooleanField(required=False)
+    show_unlikely_proposals = StrictBooleanField(
         required=False,
         help_text="also show the proposals scoring below proposal_min_score (walls, bushes, far objects)")
 
@@ -127,10 +165,10 @@ class ProposalSerializer(serializers.Serializer):
     box = seven()
 
 
-class OneClickRequestSerializer(serializers.Serializer):
-    click = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3,
+class OneClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
+    click = serializers.ListField(child=StrictFloatField(), min_length=3, max_length=3,
                                   help_text="the clicked point [x, y, z]")
-    params = serializers.DictField(required=False, help_text="OneClickParams overrides (unknown names refused)")
+    params = BoundedDictField(required=False, help_text="OneClickParams overrides (unknown names refused)")
 
 
 class OneClickResponseSerializer(serializers.Serializer):
@@ -144,21 +182,21 @@ class OneClickResponseSerializer(serializers.Serializer):
     diagnostics = serializers.DictField()
 
 
-class BoxGeometryRequestSerializer(serializers.Serializer):
+class BoxGeometryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
     box = seven()
-    class_name = serializers.CharField(required=False, allow_null=True)
+    class_name = StrictCharField(required=False, allow_null=True, max_length=50)
 
 
 class BoxGeometryResponseSerializer(serializers.Serializer):
     box = seven()
 
 
-class TrackBoxSerializer(serializers.Serializer):
-    track_id = serializers.IntegerField()
+class TrackBoxSerializer(StrictFieldsMixin, serializers.Serializer):
+    track_id = StrictIntegerField()
     box = seven()
 
 
-class TrackRequestSerializer(serializers.Serializer):
+class TrackRequestSerializer(StrictFieldsMixin, serializers.Serializer):
     method = MethodField(required=False, help_text="default: the annotator's setting")
     boxes = TrackBoxSerializer(many=True, help_text="boxes of this frame to carry to the next one")
     obstacles = serializers.ListField(child=seven(), required=False,
@@ -172,38 +210,76 @@ class TrackResponseSerializer(serializers.Serializer):
     ms = serializers.FloatField()
 
 
-class EventSerializer(serializers.Serializer):
-    uid = serializers.CharField(max_length=64, required=False, allow_blank=True,
-                                help_text="the client's id; a resent event is stored once")
-    kind = serializers.CharField(max_length=40)
-    frame = serializers.IntegerField(required=False, allow_null=True)
-    box = serializers.CharField(required=False, allow_null=True, allow_blank=True, help_text="box uid")
-    data = serializers.DictField(required=False)
+class EventSerializer(StrictFieldsMixin, serializers.Serializer):
+    uid = StrictCharField(max_length=64, required=False, allow_blank=True,
+                          help_text="the client's id; a resent event is stored once")
+    kind = StrictCharField(max_length=40)
+    frame = StrictIntegerField(required=False, allow_null=True)
+    box = StrictCharField(required=False, allow_null=True, allow_blank=True, max_length=36,
+                          validators=[_uuid_or_blank], help_text="box uid")
+    data = BoundedDictField(required=False)
     client_time = serializers.DateTimeField(required=False, allow_null=True)
 
 
-class EventBatchSerializer(serializers.Serializer):
-    events = EventSerializer(many=True, max_length=1000)
+class EventBatchSerializer(StrictFieldsMixin, serializers.Serializer):
+    events = EventSerializer(many=True, max_length=MAX_EVENTS)
 
 
-class SyncOpSerializer(serializers.Serializer):
-    id = serializers.CharField(max_length=64, help_text="the client's id of the queued write")
+class SyncStateSerializer(StrictFieldsMixin, serializers.Serializer):
+    """A queued write's box state: create needs frame, class_name and box; update takes any of
+    the editable ones (frame and source are ignored there)."""
+
+    frame = StrictIntegerField(required=False)
+    track_id = StrictIntegerField(required=False, allow_null=True)
+    class_name = StrictCharField(required=False, max_length=50)
+    source = serializers.ChoiceField(choices=Box.Source.choices, required=False)
+    locked = StrictBooleanField(required=False)
+    deleted = StrictBooleanField(required=False)
+    box = seven(required=False)
+
+
+class SyncOpSerializer(StrictFieldsMixin, serializers.Serializer):
+    id = StrictCharField(max_length=64, help_text="the client's id of the queued write")
     op = serializers.ChoiceField(choices=["create", "update"])
     uid = serializers.UUIDField()
-    base = serializers.IntegerField(required=False, allow_null=True, help_text="update: the version it is based on")
-    state = serializers.DictField(help_text=f"create: frame, track_id, class_name, source, locked, box; "
-                                            f"update: any of {', '.join(EDITABLE)}")
+    base = StrictIntegerField(required=False, allow_null=True, help_text="update: the version it is based on")
+    state = SyncStateSerializer(help_text=f"create: frame, track_id, class_name, source, locked, box; "
+                                          f"update: any of {', '.join(EDITABLE)}")
     client_time = serializers.DateTimeField(required=False, allow_null=True)
 
+    def validate(self, attrs):
+        if attrs["op"] == "create":
+            missing = [k for k in ("frame", "class_name", "box") if k not in attrs["state"]]
+            if missing:
+                raise serializers.ValidationError({"state": [f"a create needs {', '.join(missing)}"]})
+        return attrs
 
-class SyncRequestSerializer(serializers.Serializer):
-    ops = SyncOpSerializer(many=True, max_length=500, required=False)
-    events = EventSerializer(many=True, max_length=1000, required=False)
+
+class SyncRequestSerializer(StrictFieldsMixin, serializers.Serializer):
+    """The schema of a sync body; each op and event is checked on its own (a bad one is answered
+    in ``results`` / ``events_refused``, the others are stored)."""
+
+    ops = SyncOpSerializer(many=True, max_length=MAX_OPS, required=False)
+    events = EventSerializer(many=True, max_length=MAX_EVENTS, required=False)
+
+
+class SyncEnvelopeSerializer(StrictFieldsMixin, serializers.Serializer):
+    """What the sync view parses first: the two lists, their items unchecked."""
+
+    ops = serializers.ListField(child=serializers.JSONField(), max_length=MAX_OPS, required=False)
+    events = serializers.ListField(child=serializers.JSONField(), max_length=MAX_EVENTS, required=False)
+
+
+class RefusedEventSerializer(serializers.Serializer):
+    index = serializers.IntegerField(help_text="its place in the request's events")
+    uid = serializers.CharField(allow_null=True)
+    status = serializers.IntegerField()
+    detail = serializers.CharField()
 
 
 class SyncResultSerializer(serializers.Serializer):
-    id = serializers.CharField()
-    uid = serializers.UUIDField()
+    id = serializers.CharField(allow_null=True)
+    uid = serializers.UUIDField(allow_null=True)
     status = serializers.IntegerField()
     box = BoxStateSerializer(required=False)
     detail = serializers.CharField(required=False)
@@ -213,6 +289,20 @@ class SyncResultSerializer(serializers.Serializer):
 class SyncResponseSerializer(serializers.Serializer):
     results = SyncResultSerializer(many=True)
     events_stored = serializers.IntegerField()
+    events_refused = RefusedEventSerializer(many=True, help_text="events refused (the browser drops them)")
+
+
+class EventsResponseSerializer(serializers.Serializer):
+    stored = serializers.IntegerField()
+
+
+class BoxListQuerySerializer(serializers.Serializer):  # a query: other parameters are ignored
+    frame = serializers.IntegerField(required=False, allow_null=True)
+    deleted = serializers.CharField(required=False, allow_blank=True, max_length=10)
+
+
+class VersionQuerySerializer(serializers.Serializer):  # a query: other parameters are ignored
+    version = serializers.IntegerField()
 
 
 class SubmitResponseSerializer(serializers.Serializer):

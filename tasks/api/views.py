@@ -7,11 +7,15 @@ choices are never part of any answer.
 
 from __future__ import annotations
 
+import uuid
+
+from django.conf import settings
+from django.core.exceptions import RequestDataTooBig
 from django.core.files.storage import default_storage
 from django.http import HttpResponse, HttpResponseNotModified
 from django.urls import reverse
 from drf_spectacular.types import OpenApiTypes
-from drf_spectacular.utils import OpenApiParameter, OpenApiResponse, extend_schema
+from drf_spectacular.utils import OpenApiParameter, extend_schema
 from rest_framework import status
 from rest_framework.authentication import SessionAuthentication
 from rest_framework.response import Response
@@ -22,30 +26,38 @@ from tasks.actions import annotation as act
 from tasks.actions import precompute
 from tasks.actions.frames import ensure_payload
 from tasks.api import serializers as s
+from tasks.api.errors import PayloadTooLarge, StrictJSONParser, flat_detail
 from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
+from tasks.api.throttles import OneClickThrottle, SyncThrottle, TrackThrottle
 from tasks.configurations import configuration_name
 
 TAG = ["annotation"]
-ERRORS = {400: s.ErrorSerializer, 403: s.ErrorSerializer, 404: s.ErrorSerializer, 409: s.ErrorSerializer}
+ERRORS = {code: s.ErrorSerializer for code in (400, 401, 403, 404, 409, 413, 429)}
 
 
 def _errors(*codes):
-    return {c: ERRORS[c] for c in codes}
+    """The error answers of an operation (every one ``ErrorSerializer``); any request may get a 400
+    (a bad query or body), a 401 (a malformed capability), a 404 (a bad link) and a 429 (too many
+    requests)."""
+    return {c: ERRORS[c] for c in sorted({*codes, 400, 401, 404, 429})}
 
 
 class AssignmentAPIView(APIView):
     authentication_classes = [CapabilityAuthentication, SessionAuthentication]
     permission_classes = [AssignmentAccess]
+    parser_classes = [StrictJSONParser]
 
     def assignment(self, pk):
         return assignment_for(self.request, pk)
 
     def handle_exception(self, exc):
         if isinstance(exc, act.AnnotationError):
-            body = {"detail": exc.message, **exc.extra}
+            body = {**exc.extra, "detail": exc.message}
             return Response(body, status=exc.status)
         if isinstance(exc, InputError):
             return Response({"detail": exc.reason}, status=status.HTTP_400_BAD_REQUEST)
+        if isinstance(exc, RequestDataTooBig):  # the body was read before the parser saw it
+            exc = PayloadTooLarge(f"the request body is larger than {settings.DATA_UPLOAD_MAX_MEMORY_SIZE} bytes")
         return super().handle_exception(exc)
 
     @staticmethod
@@ -122,8 +134,10 @@ class FrameProposals(AssignmentAPIView):
 
 
 class OneClick(AssignmentAPIView):
+    throttle_classes = [OneClickThrottle]
+
     @extend_schema(tags=TAG, request=s.OneClickRequestSerializer,
-                   responses={200: s.OneClickResponseSerializer, **_errors(400, 403, 404)},
+                   responses={200: s.OneClickResponseSerializer, **_errors(400, 403, 413, 404)},
                    summary="One-click annotation: the box of the object under a clicked point")
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
@@ -132,8 +146,10 @@ class OneClick(AssignmentAPIView):
 
 
 class Refit(AssignmentAPIView):
+    throttle_classes = [OneClickThrottle]
+
     @extend_schema(tags=TAG, request=s.BoxGeometryRequestSerializer,
-                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 404)},
+                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 413, 404)},
                    summary="Re-fit a box to the points it holds")
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
@@ -142,8 +158,10 @@ class Refit(AssignmentAPIView):
 
 
 class EstimateHeight(AssignmentAPIView):
+    throttle_classes = [OneClickThrottle]
+
     @extend_schema(tags=TAG, request=s.BoxGeometryRequestSerializer,
-                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 404)},
+                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 413, 404)},
                    summary="Set a box's bottom on the ground and its top at the highest point over it")
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
@@ -152,8 +170,10 @@ class EstimateHeight(AssignmentAPIView):
 
 
 class Track(AssignmentAPIView):
+    throttle_classes = [TrackThrottle]
+
     @extend_schema(tags=TAG, request=s.TrackRequestSerializer,
-                   responses={200: s.TrackResponseSerializer, **_errors(400, 403, 404)},
+                   responses={200: s.TrackResponseSerializer, **_errors(400, 403, 413, 404)},
                    summary="Carry boxes of this frame to the next one (copy, motion model or guided tracking)")
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
@@ -172,12 +192,12 @@ class BoxList(AssignmentAPIView):
                    summary="The assignment's boxes")
     def get(self, request, pk):
         assignment = self.assignment(pk)
-        frame = request.query_params.get("frame")
-        deleted = request.query_params.get("deleted", "").lower() in ("1", "true", "yes")
-        return Response(act.list_boxes(assignment, None if frame in (None, "") else frame, deleted))
+        query = self.valid(s.BoxListQuerySerializer, {k: v for k, v in request.query_params.items() if v != ""})
+        deleted = query.get("deleted", "").lower() in ("1", "true", "yes")
+        return Response(act.list_boxes(assignment, query.get("frame"), deleted))
 
     @extend_schema(tags=TAG, request=s.BoxCreateSerializer,
-                   responses={201: s.BoxStateSerializer, 200: s.BoxStateSerializer, **_errors(400, 403, 404, 409)},
+                   responses={201: s.BoxStateSerializer, 200: s.BoxStateSerializer, **_errors(400, 403, 413, 404, 409)},
                    summary="Create a box (200 when the same create was already stored)")
     def post(self, request, pk):
         assignment = self.assignment(pk)
@@ -197,7 +217,7 @@ class BoxDetail(AssignmentAPIView):
         return Response(act.get_box(self.assignment(pk), uid))
 
     @extend_schema(tags=TAG, request=s.BoxUpdateSerializer,
-                   responses={200: s.BoxStateSerializer, **_errors(400, 403, 404, 409)},
+                   responses={200: s.BoxStateSerializer, **_errors(400, 403, 413, 404, 409)},
                    summary="Change a box; a change based on an old version is refused with 409")
     def patch(self, request, pk, uid):
         assignment = self.assignment(pk)
@@ -206,27 +226,58 @@ class BoxDetail(AssignmentAPIView):
         return Response(act.update_box(assignment, uid, version, data, client_time))
 
     @extend_schema(tags=TAG, parameters=[VERSION_PARAM],
-                   responses={200: s.BoxStateSerializer, **_errors(400, 403, 404, 409)},
+                   responses={200: s.BoxStateSerializer, **_errors(400, 403, 413, 404, 409)},
                    summary="Delete a box (kept as deleted, so undo can restore it)")
     def delete(self, request, pk, uid):
         assignment = self.assignment(pk)
-        return Response(act.delete_box(assignment, uid, request.query_params.get("version")))
+        query = self.valid(s.VersionQuerySerializer, request.query_params.dict())
+        return Response(act.delete_box(assignment, uid, query["version"]))
 
 
 class Sync(AssignmentAPIView):
+    throttle_classes = [SyncThrottle]
+
     @extend_schema(tags=TAG, request=s.SyncRequestSerializer,
-                   responses={200: s.SyncResponseSerializer, **_errors(400, 403, 404)},
+                   responses={200: s.SyncResponseSerializer, **_errors(400, 403, 413, 404)},
                    summary="The tool's queued box writes and events, applied in order (one result per write)")
     def post(self, request, pk):
         assignment = self.assignment(pk)
-        data = self.valid(s.SyncRequestSerializer, request.data)
-        ops = [{**op, "uid": str(op["uid"])} for op in data.get("ops", [])]
-        return Response(act.apply_batch(assignment, ops, [dict(e) for e in data.get("events", [])]))
+        data = self.valid(s.SyncEnvelopeSerializer, request.data)
+        ops = [_sync_op(op) for op in data.get("ops", [])]
+        events, refused, indices = [], [], []
+        for i, raw in enumerate(data.get("events", [])):
+            ser = s.EventSerializer(data=raw)
+            if ser.is_valid():
+                events.append(dict(ser.validated_data))
+                indices.append(i)
+            else:
+                uid = raw.get("uid") if isinstance(raw, dict) and isinstance(raw.get("uid"), str) else None
+                refused.append({"index": i, "uid": uid, "status": 400, "detail": flat_detail(ser.errors)})
+        result = act.apply_batch(assignment, ops, events)
+        result["events_refused"] = sorted(
+            refused + [{**r, "index": indices[r["index"]]} for r in result["events_refused"]],
+            key=lambda r: r["index"])
+        return Response(result)
+
+
+def _sync_op(raw) -> dict:
+    """A queued write, checked on its own: a bad one becomes ``{"id", "uid", "invalid": why}``."""
+    ser = s.SyncOpSerializer(data=raw)
+    if ser.is_valid():
+        op = dict(ser.validated_data)
+        return {**op, "uid": str(op["uid"]), "state": dict(op["state"])}
+    raw = raw if isinstance(raw, dict) else {}
+    key = raw.get("id") if isinstance(raw.get("id"), str) else None
+    try:
+        uid = str(uuid.UUID(raw.get("uid"))) if isinstance(raw.get("uid"), str) else None
+    except ValueError:
+        uid = None
+    return {"id": key, "uid": uid, "invalid": flat_detail(ser.errors)}
 
 
 class Events(AssignmentAPIView):
     @extend_schema(tags=TAG, request=s.EventBatchSerializer,
-                   responses={200: OpenApiResponse(description="{stored: n}"), **_errors(400, 403, 404)},
+                   responses={200: s.EventsResponseSerializer, **_errors(400, 403, 413, 404)},
                    summary="Record a batch of the tool's events (frame views, activity, focus...)")
     def post(self, request, pk):
         assignment = self.assignment(pk)
@@ -240,13 +291,15 @@ class Settings(AssignmentAPIView):
     def get(self, request, pk):
         return Response(act.tool_settings(self.assignment(pk)))
 
-    @extend_schema(tags=TAG, request=s.SettingsSerializer, responses={200: s.SettingsSerializer, **_errors(400, 403)},
+    @extend_schema(tags=TAG, request=s.SettingsSerializer,
+                   responses={200: s.SettingsSerializer, **_errors(400, 403, 413)},
                    summary="Change some of the annotator's tool settings")
     def patch(self, request, pk):
         assignment = self.assignment(pk)
         return Response(act.save_tool_settings(assignment, self.valid(s.SettingsSerializer, request.data)))
 
-    @extend_schema(tags=TAG, request=s.SettingsSerializer, responses={200: s.SettingsSerializer, **_errors(400, 403)},
+    @extend_schema(tags=TAG, request=s.SettingsSerializer,
+                   responses={200: s.SettingsSerializer, **_errors(400, 403, 413)},
                    summary="Change some of the annotator's tool settings (same as PATCH)")
     def put(self, request, pk):
         return self.patch(request, pk)

@@ -182,11 +182,13 @@ def test_sync_batch_applies_in_order_and_stops_a_refused_box(scene):
     assert again["events_stored"] == 0 and AnnotationEvent.objects.filter(uid="e1").count() == 1
     a.refresh_from_db()
     assert a.visited_frames == [0] and a.last_frame == 0
-    # a malformed event refuses the whole batch before any write is applied
+    # a malformed event is refused on its own (the browser drops it); the write beside it is stored
     u3 = str(uuid.uuid4())
     bad = c.post(api(a, "sync/"), {"ops": [{"id": "6", "op": "create", "uid": u3, "state": state | {"track_id": 9}}],
                                    "events": [{"kind": "frame_view", "frame": 99}]}, format="json")
-    assert bad.status_code == 400 and "frame" in bad.json()["detail"] and not Box.objects.filter(uid=u3).exists()
+    assert bad.status_code == 200 and Box.objects.filter(uid=u3).exists()
+    refused = bad.json()["events_refused"]
+    assert [r["index"] for r in refused] == [0] and refused[0]["status"] == 400 and "frame" in refused[0]["detail"]
 
 
 # --- the engine through the API -------------------------------------------------------------------

@@ -29,10 +29,14 @@ def test_eager_precompute_stores_proposals_and_tracks(media_dir, settings):
     assert auto.count() >= 3
     assert not auto.filter(track_key=None).exists()  # every proposal belongs to a track
     assert all(f.segmentation_file for f in scene.frames.all())
-    # running it again adds nothing
-    before = (Proposal.objects.count(), PrecomputeRun.objects.count())
+    # running it again recomputes nothing, adds nothing and ends ready (it used to stay queued at 0 %)
+    before = (sorted(Proposal.objects.values_list("pk", "track_key")),
+              sorted(PrecomputeRun.objects.values_list("pk", "seconds")))
     start_precompute(scene)
-    assert (Proposal.objects.count(), PrecomputeRun.objects.count()) == before
+    assert (sorted(Proposal.objects.values_list("pk", "track_key")),
+            sorted(PrecomputeRun.objects.values_list("pk", "seconds"))) == before
+    scene.refresh_from_db()
+    assert scene.status == Scene.Status.READY and scene.progress == 1.0 and scene.status_message == ""
 
 
 @pytest.mark.django_db
@@ -69,6 +73,27 @@ def test_the_scorer_is_part_of_the_version_and_can_be_switched_off(media_dir, se
     precompute.precompute_frame(scene.frames.get().pk, plain)
     row = Proposal.objects.filter(frame__scene=scene).first()
     assert row.model_version == plain and "scored by" not in row.model_name
+
+
+def test_default_settings_redeliver_a_lost_workers_job_within_five_minutes(monkeypatch):
+    """The Redis transport hands an unacknowledged job to another worker after the visibility timeout,
+    looking every restore interval: under the defaults both together stay under 5 minutes (the SIGKILL
+    test below shows the mechanism with a shorter timeout)."""
+    from sane_platform import celery
+
+    monkeypatch.delenv("CELERY_VISIBILITY_TIMEOUT", raising=False)
+    options = celery.broker_transport_options()
+    assert options["unacked_restore_throttle"] == 1  # every look scans (kombu's default: every 10th)
+    assert options["visibility_timeout"] + options["unacked_restore_interval"] <= 300
+    assert options["unacked_mutex_expire"] <= 300 - options["visibility_timeout"]
+    # no job waits longer than the timeout before it runs: retries back off for at most a minute
+    assert celery.SaneTask.retry_backoff_max + 60 <= options["visibility_timeout"]
+    monkeypatch.setenv("CELERY_VISIBILITY_TIMEOUT", "8")
+    assert celery.broker_transport_options()["visibility_timeout"] == 8
+    monkeypatch.setenv("CELERY_VISIBILITY_TIMEOUT", "soon")
+    with pytest.raises(ValueError, match="CELERY_VISIBILITY_TIMEOUT"):
+        celery.visibility_timeout()
+    assert celery.app.conf.broker_transport_options["unacked_restore_throttle"] == 1  # what the app uses
 
 
 def _worker_env(media_dir):

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import http.cookiejar
 import json
+import time
 import urllib.error
 import urllib.parse
 import urllib.request
 from dataclasses import dataclass, field
 
 DEFAULT_TIMEOUT_S = 600.0  # a submit runs the task's QA in the request when it completes the task
+MAX_THROTTLED_WAITS = 20  # a 429 is waited out (Retry-After) this many times, then it is an error
 
 
 class SimulationError(Exception):
@@ -96,8 +98,15 @@ class HttpClient:
         return out
 
     def checked(self, method: str, path: str, **kwargs) -> Response:
-        """A request whose answer must be 2xx; ApiError otherwise."""
+        """A request whose answer must be 2xx; ApiError otherwise. A 429 (the API's rate limits) is
+        waited out as its Retry-After says, as the browser's queue backs off: a simulated worker is
+        faster than a person, not exempt."""
         out = self.request(method, path, **kwargs)
+        for _ in range(MAX_THROTTLED_WAITS):
+            if out.status != 429:
+                break
+            time.sleep(min(60.0, max(1.0, float(out.headers.get("Retry-After") or 1))))
+            out = self.request(method, path, **kwargs)
         if not 200 <= out.status < 300:
             raise ApiError(method, self.url(path), out.status, out.body)
         return out

@@ -11,15 +11,21 @@ from tasks.models import AnnotationEvent, Assignment, Box
 
 def apply_batch(assignment: Assignment, ops: list[dict], events: list[dict]) -> dict:
     """Apply the browser's queued writes in order, each on its own; a box whose write was refused
-    takes no later write of the same batch (they were based on it). Then store the events (checked
-    first: a bad event refuses the whole batch before anything is written)."""
-    event_rows = clean_events(assignment, events) if events else []
+    takes no later write of the same batch (they were based on it). Then store the events, each
+    checked on its own: a bad one is answered in ``events_refused`` (index, uid, 400, detail) and
+    the others are stored. An op the API already refused arrives as ``{"id", "uid", "invalid": why}``."""
+    refused_events: list = []
+    event_rows = clean_events(assignment, events, refused_events) if events else []
     results, refused = [], set()
     ids = [str(op.get("id") or "") for op in ops]
     applied = set(AnnotationEvent.objects.filter(assignment=assignment, uid__in=[i for i in ids if i])
                   .values_list("uid", flat=True))
     for op in ops:
         key, uid = op.get("id"), op.get("uid")
+        if "invalid" in op:
+            refused.add(uid)
+            results.append({"id": key, "uid": uid, "status": 400, "detail": op["invalid"]})
+            continue
         if key and str(key) in applied:  # resent (its answer was lost): it is stored already
             try:
                 results.append({"id": key, "uid": uid, "status": 200, "box": get_box(assignment, uid)})
@@ -53,7 +59,9 @@ def apply_batch(assignment: Assignment, ops: list[dict], events: list[dict]) -> 
             if isinstance(exc, Closed):
                 break
     stored = record_events(assignment, events, event_rows) if event_rows else 0
-    return {"results": results, "events_stored": stored}
+    return {"results": results, "events_stored": stored,
+            "events_refused": [{"index": i, "uid": uid, "status": 400, "detail": why}
+                               for i, uid, why in refused_events]}
 
 
 def _message(exc) -> str:

@@ -14,6 +14,7 @@ from collections import OrderedDict
 from dataclasses import fields as dc_fields
 
 import numpy as np
+from django.conf import settings
 from django.core.files.storage import default_storage
 
 from sane.errors import InputError
@@ -151,6 +152,22 @@ def _frame_time(frame: Frame, dt: float) -> float:
     return float(frame.timestamp) if frame.timestamp is not None else frame.index * dt
 
 
+DEFAULT_TRACK_MAX_BOXES = 200
+DEFAULT_TRACK_MAX_OBSTACLES = 200
+
+
+def _check_track_size(boxes, obstacles) -> None:
+    """One track request carries at most SANE_TRACK_MAX_BOXES boxes past SANE_TRACK_MAX_OBSTACLES
+    obstacles (more than any real frame holds): the guided tracker's time grows with both."""
+    max_boxes = int(getattr(settings, "SANE_TRACK_MAX_BOXES", DEFAULT_TRACK_MAX_BOXES))
+    max_obstacles = int(getattr(settings, "SANE_TRACK_MAX_OBSTACLES", DEFAULT_TRACK_MAX_OBSTACLES))
+    n_boxes, n_obstacles = len(boxes or []), len(obstacles or [])
+    if n_boxes > max_boxes:
+        raise InputError(f"at most {max_boxes} boxes can be carried in one request, got {n_boxes}")
+    if n_obstacles > max_obstacles:
+        raise InputError(f"at most {max_obstacles} obstacles can be given in one request, got {n_obstacles}")
+
+
 def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], method: str | None = None,
                   obstacles=None) -> dict:
     """Carry ``boxes`` ([{track_id, box}] of frame ``from_index``) to the next frame.
@@ -159,7 +176,10 @@ def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], me
     poses, so ego motion is not object motion). ``obstacles``: boxes already final in the next
     frame (locked, or edited there): the tracker never moves them and keeps the others off them.
     Returns {"to_frame", "method", "boxes": [{track_id, box}], "ms"}; nothing is stored.
+    At most SANE_TRACK_MAX_BOXES boxes and SANE_TRACK_MAX_OBSTACLES obstacles: more is refused
+    (InputError, a 400) before any work.
     """
+    _check_track_size(boxes, obstacles)
     method = method or tool_settings(assignment)["tracker"]
     if method not in TRACKERS:
         raise InputError(f"tracker must be one of {list(TRACKERS)}, got {method!r}")

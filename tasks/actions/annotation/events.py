@@ -6,6 +6,8 @@ which kind it is in ``data.what``; its ``box`` (a box uid) may name a box create
 
 from __future__ import annotations
 
+import uuid
+
 from django.core.exceptions import ValidationError
 from django.db import transaction
 
@@ -17,39 +19,61 @@ from tasks.models import AnnotationEvent, Assignment, Box
 from tasks.timing import BOX_EVENT_KINDS
 
 
-def clean_events(assignment: Assignment, events: list[dict]) -> list[AnnotationEvent]:
-    """The browser's events as unsaved rows, new ones only (by uid); InputError on a bad one."""
+def clean_events(assignment: Assignment, events: list[dict],
+                 refused: list | None = None) -> list[AnnotationEvent]:
+    """The browser's events as unsaved rows, new ones only (by uid); InputError on a bad one, or,
+    given a ``refused`` list, each bad one appended to it as (its index, uid, reason) and left out."""
     frames = {f.index: f for f in assignment_frames(assignment)}
     uids = [str(e.get("uid") or "") for e in events]
-    box_uids = {str(e.get("box")) for e in events if e.get("box")}
+    box_uids = {str(e.get("box")) for e in events if e.get("box") and _is_uuid(e.get("box"))}
     boxes = {str(b.uid): b for b in Box.objects.filter(assignment=assignment, uid__in=list(box_uids))} \
         if box_uids else {}
     known = set(AnnotationEvent.objects.filter(assignment=assignment, uid__in=[u for u in uids if u])
                 .values_list("uid", flat=True))
     rows = []
-    for e, uid in zip(events, uids):
-        kind = str(e.get("kind") or "")
-        if not kind or len(kind) > 40:
-            raise InputError(f"event kind must be 1-40 characters, got {kind!r}")
-        if kind in BOX_EVENT_KINDS or kind in ("oneclick", "track", "submit"):
-            raise InputError(f"{kind} events are recorded by the server itself")
-        frame = frames.get(e.get("frame")) if e.get("frame") is not None else None
-        if e.get("frame") is not None and frame is None:
-            raise InputError(f"event frame {e.get('frame')!r} is not part of this assignment")
-        data = e.get("data") or {}
-        if not isinstance(data, dict):
-            raise InputError("event data must be an object")
-        if kind == ACTION_KIND and data.get("what") not in ACTION_WHATS:
-            raise InputError(f"an action event's data.what must be one of {list(ACTION_WHATS)}, "
-                             f"got {data.get('what')!r}")
-        if uid and uid in known:
+    for i, (e, uid) in enumerate(zip(events, uids)):
+        try:
+            row = _clean_event(assignment, e, uid, frames, boxes, known)
+        except InputError as exc:
+            if refused is None:
+                raise
+            refused.append((i, uid or None, exc.reason))
             continue
-        known.add(uid)
-        row = AnnotationEvent(assignment=assignment, frame=frame, box=boxes.get(str(e.get("box"))), kind=kind,
-                              data=data, client_time=_when(e.get("client_time")), uid=uid)
-        row.box_uid = str(e.get("box") or "")  # a box the same batch creates is found when the rows are stored
-        rows.append(row)
+        if row is not None:
+            rows.append(row)
     return rows
+
+
+def _clean_event(assignment, e, uid, frames, boxes, known) -> AnnotationEvent | None:
+    kind = str(e.get("kind") or "")
+    if not kind or len(kind) > 40:
+        raise InputError(f"event kind must be 1-40 characters, got {kind!r}")
+    if kind in BOX_EVENT_KINDS or kind in ("oneclick", "track", "submit"):
+        raise InputError(f"{kind} events are recorded by the server itself")
+    frame = frames.get(e.get("frame")) if e.get("frame") is not None else None
+    if e.get("frame") is not None and frame is None:
+        raise InputError(f"event frame {e.get('frame')!r} is not part of this assignment")
+    data = e.get("data") or {}
+    if not isinstance(data, dict):
+        raise InputError("event data must be an object")
+    if kind == ACTION_KIND and data.get("what") not in ACTION_WHATS:
+        raise InputError(f"an action event's data.what must be one of {list(ACTION_WHATS)}, "
+                         f"got {data.get('what')!r}")
+    if uid and uid in known:
+        return None
+    known.add(uid)
+    row = AnnotationEvent(assignment=assignment, frame=frame, box=boxes.get(str(e.get("box"))), kind=kind,
+                          data=data, client_time=_when(e.get("client_time")), uid=uid)
+    row.box_uid = str(e.get("box") or "")  # a box the same batch creates is found when the rows are stored
+    return row
+
+
+def _is_uuid(value) -> bool:
+    try:
+        uuid.UUID(str(value))
+    except ValueError:
+        return False
+    return True
 
 
 def _link_new_boxes(assignment: Assignment, rows: list[AnnotationEvent]) -> None:

@@ -6,15 +6,16 @@ from django.core.management.base import BaseCommand, CommandError
 from tqdm import tqdm
 
 from sane.errors import InputError
-from sane.io import load_dataset
 from sane.synthetic import SyntheticConfig, make_scene
-from tasks.actions.importing import LABEL_MODES, import_scenes
+from tasks.actions.importing import LABEL_MODES, import_scenes, load_for_import
 from tasks.models import Project
 
 
 class Command(BaseCommand):
     help = ("Import scenes from data folders the engine reads (KITTI object / tracking / raw, JSON scene) "
-            "or synthetic ones. Re-importing the same data is a no-op; a broken scene is stored not at all.")
+            "or synthetic ones. Re-importing the same data is a no-op; a broken scene is stored not at all. "
+            "Frames over SANE_MAX_POINTS_PER_FRAME points or SANE_MAX_POINT_FILE_BYTES bytes are refused, "
+            "and so is a JSON scene naming a file outside its folder.")
 
     def add_arguments(self, parser):
         parser.add_argument("paths", nargs="*", help="data folders or JSON scene files")
@@ -31,7 +32,7 @@ class Command(BaseCommand):
         scenes = []
         for path in paths:
             try:
-                scenes.extend(load_dataset(path))
+                scenes.extend(load_for_import(path))
             except InputError as exc:
                 raise CommandError(f"cannot read {path}: {exc}") from None
         if synthetic:

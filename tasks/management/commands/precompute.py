@@ -6,12 +6,14 @@ import time
 
 from django.core.management.base import BaseCommand, CommandError
 
-from tasks.jobs import start_precompute
+from tasks.actions import precompute
+from tasks.jobs import detach_precompute, runs_in_process, start_precompute
 from tasks.models import Proposal, Scene
 
 
 class Command(BaseCommand):
-    help = "Queue (or, with no broker, run) the precompute jobs of scenes."
+    help = ("Queue the precompute jobs of scenes and return (with no broker: run them in a detached "
+            "process); --wait waits until they are done (with no broker: runs them here).")
 
     def add_arguments(self, parser):
         parser.add_argument("--scene", type=int, action="append", required=True, help="scene id (repeatable)")
@@ -23,8 +25,20 @@ class Command(BaseCommand):
         missing = set(scene) - {s.pk for s in scenes}
         if missing:
             raise CommandError(f"no scene with id {sorted(missing)}")
+        ids = sorted(s.pk for s in scenes)
+        if not wait and runs_in_process():
+            detach_precompute(ids)
+            self.stdout.write(f"precompute of scene(s) {ids} runs in the background; status and progress "
+                              "show in the admin's scene list")
+            return
         started = time.perf_counter()
-        results = {s.pk: start_precompute(s) for s in scenes}
+        results = {}
+        for s in scenes:
+            try:
+                results[s.pk] = start_precompute(s)
+            except Exception as exc:  # noqa: BLE001 - no broker: the job ran here and failed
+                precompute.mark_scene(s.pk, Scene.Status.FAILED, f"{exc.__class__.__name__}: {exc}")
+                raise CommandError(f"scene {s.pk} failed: {exc}") from None
         self.stdout.write(f"queued precompute of scene(s) {sorted(results)}")
         if not wait:
             return
