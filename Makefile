@@ -7,7 +7,7 @@ HOST   ?= 127.0.0.1
 PORT   ?= 8000
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test check bench clean screenshots
+.PHONY: setup demo test check bench clean screenshots load-bench
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -46,6 +46,12 @@ check: setup
 
 bench: setup
 	$(PY) -m sane.bench iou
+
+# Load benchmark (issue 15): 50 annotators for 60 s against its own gunicorn -w 3, a fresh PostgreSQL
+# database and a flushed Redis db (local services on 127.0.0.1); prints one JSON line, cleans up.
+LOAD_BENCH_ARGS ?=
+load-bench: setup
+	$(PY) scripts/load_bench.py --start --annotators 50 --seconds 60 $(LOAD_BENCH_ARGS)
 
 # The README's screenshots (docs/screenshots/*.png): the browser test of one worker's session on the
 # real KITTI sequence, its screenshots pointed there (a plain test run writes them to a temporary folder).

@@ -17,6 +17,8 @@ from django.db import IntegrityError, transaction
 from django.db.models import F
 
 from sane import proposals
+from sane.oneclick import build_context
+from tasks.actions.annotation.engine import precomputed_segmentation, store_frame_context
 from tasks.actions.frames import load_frame_points, save_file
 from tasks.models import Frame, PrecomputeRun, Proposal, Scene
 
@@ -68,6 +70,9 @@ def precompute_frame(frame_id: int, version: str) -> dict:
     result = proposals.propose_frame(points, scorer=proposals.get_scorer(scorer_name()))
     seg_blob = gzip.compress(result.class_ids.astype(np.int8).tobytes(), mtime=0)
     seg_name = save_file(f"segmentation/scene-{frame.scene_id}/{frame.index:06d}.seg.gz", seg_blob)
+    # the one-click context of the frame, built here once so no click request pays for it
+    frame.segmentation_file.name = seg_name
+    store_frame_context(frame, build_context(points, segmentation=precomputed_segmentation(result.class_ids)))
     try:
         with transaction.atomic():
             Proposal.objects.filter(frame=frame, kind=Proposal.Kind.AUTO, model_version=version).delete()

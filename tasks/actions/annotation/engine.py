@@ -1,12 +1,15 @@
 """The engine on stored frames: one-click, re-fit, height, tracking to the next frame.
 
 It runs in-process: one-click and re-fit use a per-frame ``FrameContext`` kept in a small LRU
-cache, so only the first click on a frame pays for the segmentation and index.
+cache. The context is built once per frame for all processes: precompute stores it in the default
+storage (``context_storage_name``), and a process that finds none builds it once and stores it, so
+a first click elsewhere only loads it (``sane.oneclick.store``).
 """
 
 from __future__ import annotations
 
 import gzip
+import hashlib
 import logging
 import threading
 import time
@@ -19,12 +22,13 @@ from django.core.files.storage import default_storage
 
 from sane.errors import InputError
 from sane.oneclick import OneClickParams, build_context, estimate_height, fit_box_to_points, one_click
+from sane.oneclick.store import context_from_bytes, context_to_bytes, context_version
 from sane.segmentation.base import SegmentationResult
 from sane.tracking import Observation, TrackingParams, motion_only, track_next_frame
 from tasks.actions.annotation.assignment import frame_in_range, require_feature, require_tracker
 from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_id
 from tasks.actions.annotation.settings import TRACKERS, tool_settings
-from tasks.actions.frames import load_frame_points
+from tasks.actions.frames import load_frame_points, save_file
 from tasks.models import Assignment, Box, Frame
 
 log = logging.getLogger(__name__)
@@ -50,12 +54,75 @@ def _stored_segmentation(frame: Frame, n_points: int):
         log.warning("segmentation file of frame %s has %d ids for %d points: segmenting again",
                     frame.pk, ids.shape[0], n_points)
         return None
-    return SegmentationResult(ids, np.ones(n_points, dtype=np.float32), info={"segmenter": "precomputed"})
+    return precomputed_segmentation(ids)
+
+
+def precomputed_segmentation(class_ids) -> SegmentationResult:
+    """The segmentation one-click builds a frame's context from when precompute has segmented it."""
+    ids = np.asarray(class_ids, dtype=np.int8)
+    return SegmentationResult(ids, np.ones(ids.shape[0], dtype=np.float32), info={"segmenter": "precomputed"})
+
+
+def _context_key(frame: Frame) -> tuple:
+    return (frame.pk, frame.point_file.name, frame.segmentation_file.name or "")
+
+
+def context_storage_name(frame: Frame) -> str:
+    """Where the frame's built context is stored: a name derived from the frame's point and
+    segmentation files, the engine's context version and the index parameters, so a changed
+    file or engine never reads a stale context."""
+    prm = OneClickParams()
+    tag = "|".join([frame.point_file.name, frame.segmentation_file.name or "", context_version(),
+                    repr(float(prm.voxel)), repr(float(prm.grow_z_scale))])
+    digest = hashlib.sha1(tag.encode()).hexdigest()[:16]
+    return f"contexts/scene-{frame.scene_id}/{frame.index:06d}-{digest}.ctx.npz"
+
+
+def store_frame_context(frame: Frame, ctx) -> str | None:
+    """Save a built context under ``context_storage_name(frame)``, unless one is there already."""
+    name = context_storage_name(frame)
+    try:
+        if default_storage.exists(name):
+            return name
+        return save_file(name, context_to_bytes(ctx))
+    except OSError as exc:  # the context is a cache: a failed write only costs a later build
+        log.warning("one-click context of frame %s not stored (%s)", frame.pk, exc)
+        return None
+
+
+def _load_stored_context(frame: Frame, points, segmentation):
+    name = context_storage_name(frame)
+    try:
+        if not default_storage.exists(name):
+            return None
+        with default_storage.open(name, "rb") as fh:
+            blob = fh.read()
+        return context_from_bytes(blob, points, segmentation)
+    except (OSError, InputError) as exc:
+        log.warning("stored one-click context of frame %s unusable (%s): building it again", frame.pk, exc)
+        try:  # so the rebuilt one takes its place
+            default_storage.delete(name)
+        except OSError:
+            pass
+        return None
+
+
+def load_or_build_context(frame: Frame, store: bool = True):
+    """The frame's context from storage, else built (and stored, so no other process builds it)."""
+    points = load_frame_points(frame)
+    segmentation = _stored_segmentation(frame, points.shape[0])
+    ctx = _load_stored_context(frame, points, segmentation)
+    if ctx is None:
+        ctx = build_context(points, segmentation=segmentation)
+        if store:
+            store_frame_context(frame, ctx)
+    return ctx
 
 
 def frame_context(frame: Frame):
-    """The one-click context of a frame, built once and kept in an LRU of CONTEXT_CACHE_SIZE frames."""
-    key = (frame.pk, frame.point_file.name, frame.segmentation_file.name or "")
+    """The one-click context of a frame, loaded from storage (or built once and stored) and kept in
+    an LRU of CONTEXT_CACHE_SIZE frames."""
+    key = _context_key(frame)
     with _contexts_lock:
         if key in _contexts:
             _contexts.move_to_end(key)
@@ -64,8 +131,7 @@ def frame_context(frame: Frame):
         with _contexts_lock:
             if key in _contexts:
                 return _contexts[key]
-        points = load_frame_points(frame)
-        ctx = build_context(points, segmentation=_stored_segmentation(frame, points.shape[0]))
+        ctx = load_or_build_context(frame)
         with _contexts_lock:
             _contexts[key] = ctx
             while len(_contexts) > CONTEXT_CACHE_SIZE:
@@ -112,7 +178,7 @@ def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dic
 
 
 def _is_cached(frame: Frame) -> bool:
-    key = (frame.pk, frame.point_file.name, frame.segmentation_file.name or "")
+    key = _context_key(frame)
     with _contexts_lock:
         return key in _contexts
 
