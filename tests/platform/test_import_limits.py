@@ -3,7 +3,6 @@ anything is read whole, and nothing of it is stored."""
 
 from __future__ import annotations
 
-import json
 import os
 import time
 
@@ -15,6 +14,7 @@ from sane.errors import InputError
 from sane.io import load_dataset, write_points
 from tasks.actions.importing import import_engine_scene, import_limits
 from tasks.models import Frame, Project, ReferenceBox, Scene
+from tests.engine.test_io_limits import _scene_file
 from tests.platform.fixtures import media_dir, stored_files  # noqa: F401
 
 pytestmark = pytest.mark.django_db
@@ -38,15 +38,6 @@ def _nothing_stored(media_dir):
 
 def _import(*args):
     call_command("import_scenes", "--project", "p", *map(str, args), verbosity=0)
-
-
-def _scene_file(folder, *entries):
-    folder.mkdir(parents=True, exist_ok=True)
-    doc = {"format": "sane-scene", "version": 1, "scene_id": "s",
-           "frames": [{"frame_id": str(k), "points": e} for k, e in enumerate(entries)]}
-    path = folder / "scene.json"
-    path.write_text(json.dumps(doc))
-    return path
 
 
 def test_sparse_300mb_bin_is_refused_fast_and_leaves_nothing(tmp_path, media_dir):
