@@ -131,7 +131,7 @@ def test_submit_posts_to_turk_submit_to(client, pub):
     answer = on_assignment_submitted(assignment)
     assert answer["backend"] == "mturk"
     assert answer["post_to"] == f"{SANDBOX}/mturk/externalSubmit"
-    assert answer["fields"]["assignmentId"] == "A1" and answer["next_url"] == submit_page
+    assert answer["fields"]["assignmentId"] == "A1" and same_page(answer["next_url"], submit_page)
     page = client.get(answer["next_url"])
     assert page.status_code == 200
     html = page.content.decode()
