@@ -78,6 +78,7 @@ INSTALLED_APPS = [
 ]
 
 MIDDLEWARE = [
+    "sane_platform.server_timing.ServerTimingMiddleware",  # first: times all of the rest
     "django.middleware.security.SecurityMiddleware",
     "django.contrib.sessions.middleware.SessionMiddleware",
     "django.middleware.common.CommonMiddleware",
@@ -89,7 +90,8 @@ MIDDLEWARE = [
 ]
 
 if PRODUCTION:  # whitenoise serves collected static files; runserver serves them in development
-    MIDDLEWARE.insert(1, "whitenoise.middleware.WhiteNoiseMiddleware")
+    MIDDLEWARE.insert(MIDDLEWARE.index("django.middleware.security.SecurityMiddleware") + 1,
+                      "whitenoise.middleware.WhiteNoiseMiddleware")
 
 ROOT_URLCONF = "sane_platform.urls"
 WSGI_APPLICATION = "sane_platform.wsgi.application"
@@ -237,6 +239,8 @@ SANE_DATA_DIR = os.environ.get("SANE_DATA_DIR", str(BASE_DIR.parent / "shared" /
 # ("" = sane.proposals.MIN_SHOWN_SCORE).
 SANE_PROPOSAL_SCORER = os.environ.get("SANE_PROPOSAL_SCORER", "").strip()
 SANE_PROPOSAL_MIN_SCORE = os.environ.get("SANE_PROPOSAL_MIN_SCORE", "").strip()
+# Frames whose one-click context each web process keeps in memory (LRU; ~10 MB per KITTI frame).
+SANE_CONTEXT_CACHE_FRAMES = int(os.environ.get("SANE_CONTEXT_CACHE_FRAMES", "8"))
 # Import limits (sane.io.limits.ReadLimits), checked before a point file is read whole.
 SANE_MAX_POINTS_PER_FRAME = int(os.environ.get("SANE_MAX_POINTS_PER_FRAME", "2000000"))
 SANE_MAX_POINT_FILE_BYTES = int(os.environ.get("SANE_MAX_POINT_FILE_BYTES", str(200 * 1024 * 1024)))

@@ -22,7 +22,11 @@ actions it thinks ``--think`` seconds (jittered ±50 %). It stops at ``--seconds
 ``--iterations`` frames.
 
 Prints one JSON line at the end: ``annotators``, ``seconds``, ``endpoints`` ({name: n, p50_ms,
-p95_ms, p99_ms, errors}), ``errors`` (non-2xx answers other than 429, transport failures, and sync
+p95_ms, p99_ms, errors, and server_p50_ms/server_p95_ms/server_p99_ms: the server's own time from its
+``Server-Timing`` header, without network and queueing}), ``oneclick_server`` (the server time of
+one-clicks whose web process met the frame for the first time, ``first``: it loaded the frame's
+stored context, against ``later`` ones; ``oneclick_idle`` the same on the fresh server before the load,
+each frame clicked 6 times by one annotator), ``errors`` (non-2xx answers other than 429, transport failures, and sync
 writes the server refused), ``acknowledged_saves`` (creates and updates answered 200/201 with a
 version) and ``lost_saves`` (those missing from the database afterwards, or there with an older
 version). Exits 1 when anything was lost or errored. Cleans up (drops the db, flushes the redis db,
@@ -80,6 +84,11 @@ class Stats:
         self.refused_ops = 0
         self.error_examples: list[str] = []
         self.saves: list[list] = []  # [assignment, uid, version]
+        self.server: dict[str, list[float]] = {}  # the server's own time (Server-Timing), seconds
+
+    def record_server(self, name: str, seconds: float):
+        with self.lock:
+            self.server.setdefault(name, []).append(seconds)
 
     def record(self, name: str, seconds: float, ok: bool, why: str = ""):
         with self.lock:
@@ -92,14 +101,42 @@ class Stats:
     def summary(self) -> dict:
         out = {}
         for name, values in sorted(self.lat.items()):
-            v = sorted(values)
-
-            def pct(q, v=v):
-                return round(v[min(len(v) - 1, int(q * len(v)))] * 1000, 1)
-
-            out[name] = {"n": len(v), "p50_ms": pct(0.50), "p95_ms": pct(0.95), "p99_ms": pct(0.99),
-                         "errors": self.err.get(name, 0)}
+            out[name] = {"n": len(values), **percentiles(values), "errors": self.err.get(name, 0)}
+            server = self.server.get(name)
+            if server:
+                out[name].update({f"server_{k}": v for k, v in percentiles(server).items()})
         return out
+
+    def oneclick_first_and_later(self) -> dict:
+        """One-click's server time when the web process first meets the frame (it loads the stored
+        context) against later clicks (context in memory): a first click should cost the same."""
+        out = {}
+        for kind in ("first", "later"):
+            values = self.server.get(f"oneclick_{kind}") or []
+            out[kind] = {"n": len(values), **({f"server_{k}": v for k, v in percentiles(values).items()}
+                                               if values else {})}
+        return out
+
+
+def percentiles(values: list[float]) -> dict:
+    v = sorted(values)
+
+    def pct(q):
+        return round(v[min(len(v) - 1, int(q * len(v)))] * 1000, 1)
+
+    return {"p50_ms": pct(0.50), "p95_ms": pct(0.95), "p99_ms": pct(0.99)}
+
+
+def server_seconds(header: str | None) -> float | None:
+    """The ``app`` entry of a Server-Timing header, in seconds."""
+    for part in (header or "").split(","):
+        name, _, rest = part.strip().partition(";")
+        if name == "app" and rest.startswith("dur="):
+            try:
+                return float(rest[4:]) / 1000.0
+            except ValueError:
+                return None
+    return None
 
 
 class Client:
@@ -123,6 +160,7 @@ class Client:
                 with urllib.request.urlopen(req, timeout=TIMEOUT_S) as res:
                     payload = res.read()
                     status = res.status
+                    server = server_seconds(res.headers.get("Server-Timing"))
             except urllib.error.HTTPError as exc:
                 payload, status = exc.read(), exc.code
                 if status == 429:
@@ -142,7 +180,30 @@ class Client:
             self.stats.record(name, took, ok, f"{status} {payload[:150]!r}")
             if not ok:
                 return None
-            return payload if raw else json.loads(payload or b"null")
+            if server is not None:
+                self.stats.record_server(name, server)
+            answer = payload if raw else json.loads(payload or b"null")
+            if name == "oneclick" and server is not None and isinstance(answer, dict):
+                self.stats.record_server("oneclick_later" if answer.get("context_cached") else "oneclick_first",
+                                         server)
+            return answer
+
+
+def idle_oneclick_probe(server: str, plan: dict, rounds: int = 6) -> dict:
+    """Before the load, on the fresh server (each web process warmed up by a few GETs first): one-click
+    each frame ``rounds`` times, so every web process meets each frame first (its context is loaded
+    from storage) and then again (in memory).
+    Returns the server time of both kinds, as ``Stats.oneclick_first_and_later``."""
+    stats = Stats()
+    a = plan["assignments"][0]
+    client = Client(server, a["id"], a["capability"], stats, time.monotonic() + 120)
+    for _ in range(2 * rounds):  # every web process opens its database connection first
+        client.call("warm-up", "GET", "")
+    for _ in range(rounds):
+        for frame, clicks in sorted(plan["clicks"].items()):
+            if clicks:
+                client.call("oneclick", "POST", f"frames/{frame}/oneclick/", {"click": clicks[0]["click"]})
+    return stats.oneclick_first_and_later()
 
 
 def annotator(client: Client, plan: dict, index: int, think: float, iterations: int, stats: Stats):
@@ -361,6 +422,7 @@ def main(argv=None) -> int:
                                     stdout=subprocess.DEVNULL, stderr=open(Path(tmp) / "gunicorn.log", "w"))
             wait_healthy(server, proc)
         setup_s = time.monotonic() - t_setup
+        idle = idle_oneclick_probe(server, plan) if args.start else None
 
         stats = Stats()
         deadline = time.monotonic() + seconds
@@ -382,7 +444,8 @@ def main(argv=None) -> int:
         errors = sum(e["errors"] for e in endpoints.values()) + stats.refused_ops
         out = {"annotators": n, "seconds": round(ran_s, 1), "setup_seconds": round(setup_s, 1),
                "think_s": args.think, "rate_limits": "off" if args.start else "server's (429 waited out)",
-               "endpoints": endpoints, "errors": errors, "refused_sync_ops": stats.refused_ops,
+               "endpoints": endpoints, "oneclick_server": stats.oneclick_first_and_later(),
+               "oneclick_idle": idle, "errors": errors, "refused_sync_ops": stats.refused_ops,
                "throttled": stats.throttled, "acknowledged_saves": len(stats.saves),
                "boxes_checked": check["checked_boxes"], "lost_saves": check["lost"],
                "error_examples": stats.error_examples[:5], "lost_examples": check["lost_examples"][:5]}

@@ -52,6 +52,6 @@ def assignment_from_link(value: str, max_age: int | None = ...) -> Assignment:
     """The Assignment a signed value grants access to; raises InvalidLink (403) otherwise."""
     token = token_from_link(value, max_age)
     try:
-        return Assignment.objects.select_related("task__scene__project", "annotator").get(token=token)
+        return Assignment.objects.select_related("task__scene__project", "annotator", "user").get(token=token)
     except Assignment.DoesNotExist as exc:
         raise InvalidLink("this assignment no longer exists") from exc

@@ -75,7 +75,7 @@ def assignment_for(request, pk: int) -> Assignment:
     if isinstance(request.auth, Capability):
         if request.auth.assignment.pk != int(pk):
             raise exceptions.PermissionDenied("This link gives access to its own assignment only.")
-        assignment = query.get(pk=pk)
+        assignment = request.auth.assignment  # loaded by the authentication, with the same relations
         if assignment.annotator_id and assignment.annotator.blocked:
             raise exceptions.PermissionDenied("This worker account is blocked.")
         return assignment

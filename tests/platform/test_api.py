@@ -298,10 +298,12 @@ def test_proposals_come_from_precompute(scene):
     assert res["ok"] and res["diagnostics"].get("segmenter") == "precomputed"
 
 
-def test_context_cache_keeps_a_few_frames(scene):
+def test_context_cache_keeps_a_few_frames(scene, settings):
+    settings.SANE_CONTEXT_CACHE_FRAMES = 2
+    act.clear_context_cache()
     for frame in scene.frames.all():
         act.frame_context(frame)
-    assert act.cached_frame_count() == act.CONTEXT_CACHE_SIZE
+    assert act.cached_frame_count() == 2 == act.context_cache_size()
 
 
 # --- the points ------------------------------------------------------------------------------------

@@ -5,8 +5,8 @@ from __future__ import annotations
 from sane.errors import InputError
 from tasks.actions.annotation.boxes import EDITABLE, create_box, get_box, update_box
 from tasks.actions.annotation.errors import AnnotationError, Closed, NotFound
-from tasks.actions.annotation.events import clean_events, record_events
-from tasks.models import AnnotationEvent, Assignment, Box
+from tasks.actions.annotation.events import clean_events, record_events, stored_uids
+from tasks.models import Assignment, Box
 
 
 def apply_batch(assignment: Assignment, ops: list[dict], events: list[dict]) -> dict:
@@ -15,11 +15,12 @@ def apply_batch(assignment: Assignment, ops: list[dict], events: list[dict]) -> 
     checked on its own: a bad one is answered in ``events_refused`` (index, uid, 400, detail) and
     the others are stored. An op the API already refused arrives as ``{"id", "uid", "invalid": why}``."""
     refused_events: list = []
-    event_rows = clean_events(assignment, events, refused_events) if events else []
-    results, refused = [], set()
     ids = [str(op.get("id") or "") for op in ops]
-    applied = set(AnnotationEvent.objects.filter(assignment=assignment, uid__in=[i for i in ids if i])
-                  .values_list("uid", flat=True))
+    event_uids = [str(e.get("uid") or "") for e in events]
+    seen = stored_uids(assignment, ids + event_uids)  # one look-up for both: writes and events share uids
+    event_rows = clean_events(assignment, events, refused_events, known=seen & set(event_uids)) if events else []
+    results, refused = [], set()
+    applied = seen & set(ids)
     for op in ops:
         key, uid = op.get("id"), op.get("uid")
         if "invalid" in op:

@@ -183,14 +183,18 @@ def update_box(assignment: Assignment, uid, version, changes: dict, client_time=
         changed.append("box")
     for name, value in Box.geometry_kwargs(geometry).items():
         setattr(row, name, value)
+    row_track = row.track_id
     row.class_name, row.track_id, row.locked = class_name, track_id, locked
     was_deleted, row.deleted = row.deleted, deleted
-    row.version += 1
-    try:
-        with transaction.atomic():
-            row.save()
-    except IntegrityError:
-        raise _track_clash(assignment, row.frame, track_id) from None
+    moved_track, row.version = track_id != row_track, row.version + 1
+    if not moved_track:  # only a new track id can clash with another box
+        row.save()
+    else:
+        try:
+            with transaction.atomic():
+                row.save()
+        except IntegrityError:
+            raise _track_clash(assignment, row.frame, track_id) from None
     kind = "box_delete" if deleted and not was_deleted else "box_restore" if was_deleted and not deleted else "box_edit"
     _record(assignment, kind, row.frame, row, {"changed": changed, "version": row.version}, client_time, op_id)
     return box_state(row)

@@ -33,7 +33,11 @@ from tasks.models import Assignment, Box, Frame
 
 log = logging.getLogger(__name__)
 
-CONTEXT_CACHE_SIZE = 4
+CONTEXT_CACHE_SIZE = 8  # frames; settings.SANE_CONTEXT_CACHE_FRAMES overrides it (a KITTI frame's context is ~10 MB)
+
+
+def context_cache_size() -> int:
+    return max(1, int(getattr(settings, "SANE_CONTEXT_CACHE_FRAMES", CONTEXT_CACHE_SIZE)))
 
 _contexts: OrderedDict = OrderedDict()
 _contexts_lock = threading.Lock()
@@ -121,7 +125,7 @@ def load_or_build_context(frame: Frame, store: bool = True):
 
 def frame_context(frame: Frame):
     """The one-click context of a frame, loaded from storage (or built once and stored) and kept in
-    an LRU of CONTEXT_CACHE_SIZE frames."""
+    an LRU of ``context_cache_size()`` frames (a first meeting costs a load, ~10 ms, not a build)."""
     key = _context_key(frame)
     with _contexts_lock:
         if key in _contexts:
@@ -134,7 +138,7 @@ def frame_context(frame: Frame):
         ctx = load_or_build_context(frame)
         with _contexts_lock:
             _contexts[key] = ctx
-            while len(_contexts) > CONTEXT_CACHE_SIZE:
+            while len(_contexts) > context_cache_size():
                 _contexts.popitem(last=False)
     return ctx
 

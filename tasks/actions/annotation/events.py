@@ -19,17 +19,20 @@ from tasks.models import AnnotationEvent, Assignment, Box
 from tasks.timing import BOX_EVENT_KINDS
 
 
-def clean_events(assignment: Assignment, events: list[dict],
-                 refused: list | None = None) -> list[AnnotationEvent]:
+def clean_events(assignment: Assignment, events: list[dict], refused: list | None = None,
+                 known: set[str] | None = None) -> list[AnnotationEvent]:
     """The browser's events as unsaved rows, new ones only (by uid); InputError on a bad one, or,
-    given a ``refused`` list, each bad one appended to it as (its index, uid, reason) and left out."""
-    frames = {f.index: f for f in assignment_frames(assignment)}
+    given a ``refused`` list, each bad one appended to it as (its index, uid, reason) and left out.
+    ``known``: the stored uids among these events, when the caller looked them up already."""
+    wanted = {e.get("frame") for e in events if isinstance(e.get("frame"), int)}
+    frames = {f.index: f for f in assignment_frames(assignment).filter(index__in=wanted).only("id", "index")} \
+        if wanted else {}
     uids = [str(e.get("uid") or "") for e in events]
     box_uids = {str(e.get("box")) for e in events if e.get("box") and _is_uuid(e.get("box"))}
-    boxes = {str(b.uid): b for b in Box.objects.filter(assignment=assignment, uid__in=list(box_uids))} \
-        if box_uids else {}
-    known = set(AnnotationEvent.objects.filter(assignment=assignment, uid__in=[u for u in uids if u])
-                .values_list("uid", flat=True))
+    named = Box.objects.filter(assignment=assignment, uid__in=list(box_uids)).only("id", "uid") if box_uids else []
+    boxes = {str(b.uid): b for b in named}
+    if known is None:
+        known = stored_uids(assignment, uids)
     rows = []
     for i, (e, uid) in enumerate(zip(events, uids)):
         try:
@@ -42,6 +45,13 @@ def clean_events(assignment: Assignment, events: list[dict],
         if row is not None:
             rows.append(row)
     return rows
+
+
+def stored_uids(assignment: Assignment, uids) -> set[str]:
+    """Which of these event (or write) uids the assignment has stored already."""
+    uids = [u for u in uids if u]
+    return set(AnnotationEvent.objects.filter(assignment_id=assignment.pk, uid__in=uids)
+               .values_list("uid", flat=True)) if uids else set()
 
 
 def _clean_event(assignment, e, uid, frames, boxes, known) -> AnnotationEvent | None:
@@ -97,6 +107,9 @@ def record_events(assignment: Assignment, events, rows: list[AnnotationEvent] | 
     _link_new_boxes(assignment, rows)
     AnnotationEvent.objects.bulk_create(rows, ignore_conflicts=True)
     visits = [r.frame.index for r in rows if r.kind == "frame_view" and r.frame is not None]
+    seen = {int(i) for i in assignment.visited_frames or []}
+    if visits and set(visits) <= seen and assignment.last_frame == visits[-1]:
+        return len(rows)  # nothing new to mark: no write
     if visits and is_open(assignment):
         with transaction.atomic():
             row = Assignment.objects.select_for_update().get(pk=assignment.pk)
