@@ -15,6 +15,7 @@ from sane.errors import SaneError
 
 BENCHMARKS = {
     "effort": "sane.bench.effort",
+    "interpolation": "sane.bench.interpolation",
     "iou": "sane.bench.iou",
     "oneclick": "sane.bench.oneclick",
     "proposals": "sane.bench.proposals",

@@ -1,4 +1,5 @@
-"""``python -m sane.bench tracking --data DIR [--steps 5]``: copy vs motion model vs guided.
+"""``python -m sane.bench tracking --data DIR [--steps 5] [--start reference|oneclick]``: copy vs motion
+model vs guided.
 
 Protocol (docs/architecture.md, "Evaluation protocol"): for every reference track and frame t
 with a reference box at t and t+1, the tracker gets the reference boxes of frames <= t (all tracks
@@ -16,6 +17,10 @@ Details this module decides:
   scored at every horizon it reaches (``horizons``); ``iou_K``/``recall_K`` use only chains that
   reach t+K. Sequences shorter than K+1 frames thus add to ``horizons`` but not to ``iou_K``;
   ``chains_K`` says how many chains were scored at K.
+- ``--start oneclick``: a chain starts from the one-click box (``sane.oneclick``, the geometric
+  segmenter, at the protocol's simulated click on the reference box) of every track at frame t,
+  with no history, as a worker's would; a track whose one-click fails scores IoU 0 wherever it is
+  scored. ``oneclick_started`` / ``oneclick_tried`` count the starts.
 - Histories: every earlier frame (with points) where the track has a reference box, with that
   frame's pose and time (``Frame.timestamp``, else frame number / 10 Hz).
 - ``guided_ms_per_box``: wall time of the guided ``track_next_frame`` calls / boxes they carried.
@@ -35,7 +40,9 @@ from sane.metrics import per_class_summary, summarize_ious
 from sane.scene import SCORED_CLASSES
 from sane.tracking import METHODS, Observation, TrackingParams, track_next_frame
 
+_NO_BOX = np.array([1e6, 1e6, 0.0, 0.1, 0.1, 0.1, 0.0])  # far from everything: IoU 0
 FRAME_PERIOD = 0.1  # s: KITTI's 10 Hz, used when frames carry no timestamps
+STARTS = ("reference", "oneclick")
 
 
 def add_arguments(parser) -> None:
@@ -44,6 +51,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--min-points", type=int, default=20, help="points a scored box needs")
     parser.add_argument(
         "--methods", default=",".join(METHODS), help="comma-separated subset of copy,motion,guided"
+    )
+    parser.add_argument(
+        "--start", default="reference", choices=list(STARTS),
+        help="what each chain starts from: the reference boxes and their history (default), or "
+             "the one-click box at the chain's first frame with no history, as a worker's would",
     )
 
 
@@ -100,11 +112,40 @@ def _has_points(frame) -> bool:
         return False
 
 
-def _run_chain(data: _SceneData, t: int, steps: int, method: str, params, timing: list):
-    """Predicted boxes {h: {track_id: box}} of the chain started from the reference at frame t."""
-    ids = sorted(data.tracks[t])
-    prev = np.array([data.tracks[t][i][0] for i in ids]).reshape(-1, 7)
-    hist = [data.history(i, t) for i in ids]
+def oneclick_starts(frame, boxes: dict) -> dict:
+    """{track_id: one-click box} at ``frame`` for the reference boxes {track_id: (box, class)}:
+    the protocol's simulated click on each, through ``sane.oneclick``; tracks whose click finds
+    no point or whose one-click fails are left out."""
+    from sane.metrics import simulated_click
+    from sane.oneclick import build_context, one_click
+
+    points = frame.points
+    ctx = None
+    out = {}
+    for i, (ref, _cls) in sorted(boxes.items()):
+        click = simulated_click(points, ref)
+        if click is None:
+            continue
+        ctx = ctx or build_context(points)
+        res = one_click(ctx, click)
+        if res.ok and res.box is not None and np.all(np.isfinite(res.box)):
+            out[i] = np.asarray(res.box, dtype=np.float64)
+    return out
+
+
+def _run_chain(data: _SceneData, t: int, steps: int, method: str, params, timing: list, start=None):
+    """Predicted boxes {h: {track_id: box}} of the chain started from the reference at frame t
+    (with the tracks' reference history), or from ``start`` {track_id: box} with no history."""
+    if start is None:
+        ids = sorted(data.tracks[t])
+        prev = np.array([data.tracks[t][i][0] for i in ids]).reshape(-1, 7)
+        hist = [data.history(i, t) for i in ids]
+    else:
+        ids = sorted(start)
+        prev = np.array([start[i] for i in ids]).reshape(-1, 7)
+        hist = [[] for _ in ids]
+    if not ids:
+        return {}
     frame_prev = data.frames[t]
     out = {}
     k = t
@@ -129,6 +170,9 @@ def _run_chain(data: _SceneData, t: int, steps: int, method: str, params, timing
 
 
 def run(args) -> dict:
+    if getattr(args, "start", "reference") not in STARTS:
+        raise InputError(f"--start must be one of {', '.join(STARTS)}, got {args.start!r}")
+    args.start = getattr(args, "start", "reference")
     steps = int(args.steps)
     if steps < 1:
         raise InputError(f"--steps must be >= 1, got {steps}")
@@ -140,6 +184,7 @@ def run(args) -> dict:
     ious = {m: {h: [] for h in range(1, steps + 1)} for m in methods}
     classes = {h: [] for h in range(1, steps + 1)}  # class of each scored pair, same order
     timing: list[tuple[float, int]] = []
+    started = tried = 0
     for scene in scenes:
         data = _SceneData(scene, int(args.min_points))
         for t in range(len(data.frames)):
@@ -152,17 +197,25 @@ def run(args) -> dict:
                 refs[h] = {i: data.tracks[t + h][i][0] for i in sorted(data.tracks[t])
                            if i in data.scored[t + h]}
                 classes[h].extend(data.tracks[t + h][i][1] for i in refs[h])
+            start = oneclick_starts(data.frames[t], data.tracks[t]) if args.start == "oneclick" else None
+            if start is not None:
+                started += len(start)
+                tried += len(data.tracks[t])
             for m in methods:
-                chain = _run_chain(data, t, steps, m, params, timing)
+                chain = _run_chain(data, t, steps, m, params, timing, start)
                 for h, ref in refs.items():
                     if ref:
-                        a = np.array([chain[h][i] for i in ref])
+                        # a track whose one-click failed has no box to carry: IoU 0
+                        a = np.array([chain[h].get(i, _NO_BOX) if h in chain else _NO_BOX for i in ref])
                         ious[m][h].extend(bev_iou_paired(a, np.array(list(ref.values()))))
         for f in data.frames:
             f.drop_points()
 
     result = {"pairs": len(classes[1]), "steps": steps, "chains_K": len(classes[steps]),
-              "methods": {}, "horizons": {}, "per_class_1": {}}
+              "start": args.start, "methods": {}, "horizons": {}, "per_class_1": {}}
+    if args.start == "oneclick":
+        result["oneclick_started"] = started
+        result["oneclick_tried"] = tried
     for m in methods:
         one, far = summarize_ious(ious[m][1]), summarize_ious(ious[m][steps])
         result["methods"][m] = {

@@ -7,10 +7,17 @@ one frame interact: backtracking keeps them apart). The steps of ``method="guide
 2. greedy search (Algorithm 2) around each prediction, in a window of 3 sigma of the filter's
    position uncertainty (between ``min_padding`` and ``padding``);
 3. backtracking (Algorithm 3) along the search paths until no two boxes overlap;
-4. refinement: the search again with a much smaller padding and stride, then backtracking again;
-5. a Kalman-style blend of prediction and searched position (``search_std``): a track whose
+4. heading: the yaw re-fitted on the tracked points in a window around the prediction
+   (``sane.tracking.heading``), blended with the predicted yaw by their uncertainties;
+5. refinement: the search again with a much smaller padding and stride, then backtracking again;
+6. a Kalman-style blend of prediction and searched position (``search_std``): a track whose
    motion is well known is only nudged by the points, a new track follows them; the blend is
-   backtracked too, towards the (overlap-free) searched boxes.
+   backtracked too, towards the (overlap-free) searched boxes;
+7. the direction of travel: a box whose filter (world frame) knows the object moves against its
+   heading is turned by pi (a vehicle drives forwards).
+
+Sizes: a rigid object keeps exactly the size it was given (``TrackingParams.rigid_size``), or the
+``sizes`` the caller passes (e.g. the track's size from ``sane.tracking.size.track_size``).
 
 Locked boxes: ``locked[i]`` True means ``prev_boxes[i]`` is already final for the next frame (the
 annotator finalised it there, in the next frame's LiDAR frame). It is returned exactly as given
@@ -20,12 +27,16 @@ next frame (e.g. new objects) that block but are not returned.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from sane.boxes import as_boxes, wrap_yaw
+from sane.boxes import as_boxes, points_in_boxes, wrap_yaw
 from sane.errors import InputError
+from sane.iou import boxes_overlap
 from sane.tracking.backtrack import backtrack
-from sane.tracking.motion import predict_boxes
+from sane.tracking.heading import fit_heading, travel_heading
+from sane.tracking.motion import Prediction, predict_tracks
 from sane.tracking.params import TrackingParams
 from sane.tracking.pointgrid import GRID_MIN_BOXES, PointGrid
 from sane.tracking.search import greedy_search
@@ -80,12 +91,28 @@ def motion_only(
     prev = as_boxes(prev_boxes, name="prev_boxes")
     exact = _exact(prev_boxes, prev)
     lock = _locked_mask(locked, prev.shape[0])
-    out = predict_boxes(
+    params = params or TrackingParams()
+    pred = predict_tracks(
         prev, history, pose_prev, pose_next, params,
         time_prev=time_prev, time_next=time_next, prev_std=prev_std,
     )
+    out = pred.boxes
+    if params.rigid_size:
+        out[:, 3:6] = prev[:, 3:6]
     out[lock] = exact[lock]
     return out
+
+
+@dataclass
+class StepInfo:
+    """How sure one guided step is of each box (``track_next_frame(..., return_info=True)``)."""
+
+    counts: np.ndarray  # (M,) non-ground points inside each returned box
+    fell_back: np.ndarray  # (M,) bool: too few points, the motion prediction was kept
+    heading_fitted: np.ndarray  # (M,) bool: the yaw was re-fitted on the points
+    shift: np.ndarray  # (M,) distance (m) between the motion prediction and the returned box
+    predicted: np.ndarray  # (M, 7) the motion model's boxes
+    pred_std: np.ndarray  # (M,) their position std (m)
 
 
 def track_next_frame(
@@ -102,7 +129,9 @@ def track_next_frame(
     time_next: float | None = None,
     obstacles=None,
     prev_std=None,
-) -> np.ndarray:
+    sizes=None,
+    return_info: bool = False,
+):
     """(M, 7) boxes of frame t+1 (its LiDAR frame) for the (M, 7) ``prev_boxes`` of frame t.
 
     history: None or, per box, its earlier observations, oldest first (``Observation``, a (7,)
@@ -110,12 +139,20 @@ def track_next_frame(
     prev_boxes, pose_prev and time_prev. points_next: (N, >=3) points of frame t+1. Poses are
     world_from_lidar (4x4) or None (the motion model then runs in the sensor frame).
     method: "copy" (boxes unchanged), "motion" (motion model alone) or "guided" (motion model,
-    greedy search, backtracking, refinement, blend; see the module docstring).
+    greedy search, backtracking, heading fit, refinement, blend; see the module docstring).
     locked: (M,) bool mask or indices of boxes already final in the next frame (returned
     unchanged, block the others). obstacles: (L, 7) more final boxes of the next frame that block
     but are not returned. prev_std: position std of
     prev_boxes when they are unconfirmed proposals (``TrackingParams.proposal_std``); None for
-    annotated boxes.
+    annotated boxes. sizes: None (each box keeps its own size) or (M, 3) l, w, h to give the
+    carried boxes (a track's size, ``sane.tracking.size.track_size``).
+
+    Backward (frame t to t-1): pass the later frames' observations as the history, in the order
+    they were visited (times decreasing), the current frame as "prev" and the earlier frame as
+    "next" (its pose and time); nothing else changes.
+
+    With ``return_info`` also a ``StepInfo`` (per box: points inside, fell back, heading fitted,
+    shift from the prediction) that ``carry_to_end`` reads to decide where to stop.
     """
     if method not in METHODS:
         raise InputError(f"unknown tracking method {method!r}; expected one of {METHODS}")
@@ -124,33 +161,94 @@ def track_next_frame(
     exact = _exact(prev_boxes, prev)
     m = prev.shape[0]
     lock = _locked_mask(locked, m)
+    size = None if sizes is None else np.asarray(sizes, dtype=np.float64)
+    if size is not None and size.shape != (m, 3):
+        raise InputError(f"sizes must have shape ({m}, 3), got {size.shape}")
     if method == "copy" or m == 0:
-        return exact
-    pred, std = predict_boxes(
+        out = exact.copy()
+        if size is not None:
+            out[~lock, 3:6] = size[~lock]
+        if not return_info:
+            return out
+        return out, _copy_info(out, points_next, method, params)
+    pred = predict_tracks(
         prev, history, pose_prev, pose_next, params,
-        time_prev=time_prev, time_next=time_next, prev_std=prev_std, return_std=True,
+        time_prev=time_prev, time_next=time_next, prev_std=prev_std,
     )
-    pred[lock] = exact[lock]
+    if size is not None:
+        pred.boxes[:, 3:6] = size
+    elif params.rigid_size:
+        pred.boxes[:, 3:6] = prev[:, 3:6]
+    pred.boxes[lock] = exact[lock]
     if method == "motion":
-        return pred
-    free = np.flatnonzero(~lock)
-    xyz = PointGrid(_points(points_next), use_grid=free.size >= GRID_MIN_BOXES)
+        if not return_info:
+            return pred.boxes.copy()
+        return pred.boxes.copy(), _copy_info(pred.boxes, points_next, method, params, pred)
     fixed = [exact[lock]]
     if obstacles is not None:
         fixed.append(as_boxes(obstacles, name="obstacles"))
-    fixed = np.vstack(fixed)
+    out, info = guide_boxes(pred, points_next, params, lock=lock, fixed=np.vstack(fixed))
+    return (out, info) if return_info else out
 
-    # 1) greedy search around each prediction (step 2 above)
+
+def _copy_info(boxes, points_next, method, params, pred: Prediction | None = None) -> StepInfo:
+    """Step info of the copy and motion methods: points inside each box, nothing searched."""
+    m = boxes.shape[0]
+    pts = _points(points_next)
+    counts = points_in_boxes(pts[:, :3], boxes).sum(axis=0) if m else np.zeros(0, dtype=np.int64)
+    std = pred.std if pred is not None else np.zeros(m)
+    return StepInfo(counts.astype(np.int64), np.zeros(m, dtype=bool), np.zeros(m, dtype=bool),
+                    np.zeros(m), boxes.copy(), std)
+
+
+def guide_boxes(
+    pred: Prediction,
+    points,
+    params: TrackingParams | None = None,
+    *,
+    lock=None,
+    fixed=None,
+) -> tuple[np.ndarray, StepInfo]:
+    """Steps 2-7 of the module docstring for boxes the motion model (or an interpolation) put in
+    a frame: ``pred.boxes`` (M, 7) with their position std ``pred.std`` (and yaw std, velocity,
+    ``Prediction``), searched over that frame's ``points``. lock: (M,) mask of boxes returned
+    as given (they block the others); fixed: (L, 7) boxes that block. Returns the boxes and a
+    ``StepInfo``."""
+    params = params or TrackingParams()
+    boxes_in = np.asarray(pred.boxes, dtype=np.float64).reshape(-1, 7)
+    m = boxes_in.shape[0]
+    lock = np.zeros(m, dtype=bool) if lock is None else np.asarray(lock, dtype=bool)
+    free = np.flatnonzero(~lock)
+    fixed = np.zeros((0, 7)) if fixed is None else np.asarray(fixed, dtype=np.float64).reshape(-1, 7)
+    std = np.asarray(pred.std, dtype=np.float64).reshape(m)
+    xyz = PointGrid(_points(points), use_grid=free.size >= GRID_MIN_BOXES)
+
+    # 1) greedy search around each prediction
     if params.adaptive_padding:
         pads = np.clip(params.padding_sigmas * std, params.min_padding, params.padding)
     else:
         pads = np.full(m, params.padding)
-    results = {i: greedy_search(xyz, pred[i], params, padding=pads[i]) for i in free}
+    results = {i: greedy_search(xyz, boxes_in[i], params, padding=pads[i]) for i in free}
     # 2) backtracking along the recorded search paths
     boxes, _ = backtrack([results[i].path for i in free], fixed, params)
-    out = pred.copy()
+    out = boxes_in.copy()
     out[free] = boxes
-    # 3) refinement: the search again with a much smaller padding, then keep boxes apart again
+    # 3) heading: the yaw re-fitted on the tracked points and the direction of travel, each read
+    #    as a measurement of the yaw and fused with the prediction by their uncertainties
+    fitted = np.zeros(m, dtype=bool)
+    searched = out.copy()  # apart from each other (as far as backtracking could separate them)
+    if params.heading:
+        fitted = _fuse_heading(out, results, free, pred, xyz, params, fixed)
+        if fitted.any():  # a turned box may touch a neighbour: step back towards the searched one
+            paths = [np.vstack([searched[i], out[i]]) for i in free]
+            out[free], _ = backtrack(paths, fixed, params)
+            # backtracking tolerates a sliver of overlap (``overlap_area``); a turn must not add one
+            both = np.vstack([out, fixed])
+            before = boxes_overlap(np.vstack([searched, fixed]))
+            worse = (boxes_overlap(both) & ~before).any(axis=1)[:m] & fitted
+            out[worse], fitted[worse] = searched[worse], False
+    # 4) refinement: the search again with a much smaller padding, then keep boxes apart again
+    final = {}
     if params.refine:
         paths = []
         for i in free:
@@ -163,29 +261,128 @@ def track_next_frame(
                 local, out[i], params, padding=params.refine_padding,
                 stride=params.refine_stride, floor=first.floor,
             )
-            paths.append(r.path)
+            final[i] = r
+            # walking back may go on to the box before its heading was re-fitted
+            paths.append(np.vstack([searched[i], r.path]) if fitted[i] else r.path)
         boxes, _ = backtrack(paths, fixed, params)
         out[free] = boxes
-    # 4) blend with the prediction, weighted by the two uncertainties (step 5 above)
+    # 5) blend with the prediction, weighted by the two uncertainties
     if params.search_std > 0 and free.size:
-        fused = blend(pred[free], out[free], std[free], params.search_std)
+        fused = blend(boxes_in[free], out[free], std[free], params.search_std, keep_yaw=fitted[free])
         # walking back from the blend leads to the searched boxes, which are already apart
         paths = [np.vstack([a, b]) for a, b in zip(out[free], fused)]
         boxes, _ = backtrack(paths, fixed, params)
         out[free] = boxes
-    return out
+    # 6) the direction of travel decides which end is the front
+    known, vel = _moving(pred, m, 4.0, 3)
+    known &= ~lock
+    if known.any():
+        out[known, 6] = travel_heading(out[known, 6], vel[known], params.heading_min_speed)
+    info = _guided_info(out, boxes_in, std, results, final, free, m, fitted)
+    return out, info
 
 
-def blend(pred: np.ndarray, searched: np.ndarray, pred_std, search_std: float) -> np.ndarray:
+def _moving(pred: Prediction, m: int, factor: float, min_obs: int) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) mask of tracks whose motion (world frame) is known to be more than noise, and (M, 2)
+    their velocities."""
+    vel = np.asarray(pred.velocity, dtype=np.float64).reshape(m, 2)
+    vstd = np.asarray(pred.velocity_std, dtype=np.float64).reshape(m)
+    known = np.asarray(pred.world, dtype=bool).reshape(m)
+    known &= np.hypot(vel[:, 0], vel[:, 1]) > factor * vstd
+    known &= np.asarray(pred.observations).reshape(m) >= min_obs
+    return known, vel
+
+
+def _fuse_heading(out, results, free, pred: Prediction, xyz, params: TrackingParams,
+                  fixed=None) -> np.ndarray:
+    """Re-estimate the yaw of the searched boxes ``out`` in place; (M,) mask of changed ones.
+
+    Measurements of the yaw besides the prediction (std ``pred.yaw_std``): the L-shape fit on the
+    tracked points (std ``heading_std``, vehicles only, see ``sane.tracking.heading``), and for a
+    track that moves at ``heading_min_speed`` or more the direction of its world velocity (std
+    ``heading_travel_std`` plus the velocity's own angular uncertainty), taken modulo pi so the
+    history's front/back convention is kept (the flip is decided later, ``travel_heading``).
+    """
+    m = out.shape[0]
+    changed = np.zeros(m, dtype=bool)
+    ys2 = np.maximum(np.asarray(pred.yaw_std, dtype=np.float64).reshape(m), 1e-4) ** 2
+    moving, vel = _moving(pred, m, 3.0, 2)
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    vstd = np.asarray(pred.velocity_std, dtype=np.float64).reshape(m)
+    past = pred.past
+    for i in free:
+        r = results[i]
+        if r.fell_back:
+            continue
+        yaw0 = out[i, 6]
+        num, den = 0.0, 1.0 / ys2[i]
+        local = r.crop_points if r.covers(out[i], params.heading_margin) else xyz.crop(
+            out[i], 0.5 * float(np.hypot(out[i, 3], out[i, 4])) + 2 * params.heading_margin)
+        others = np.delete(out, i, axis=0) if fixed is None else np.vstack([np.delete(out, i, axis=0), fixed])
+        if others.shape[0] and local.shape[0]:  # a neighbour's points tell nothing of this heading
+            near = np.hypot(others[:, 0] - out[i, 0], others[:, 1] - out[i, 1]) < (
+                0.5 * (np.hypot(others[:, 3], others[:, 4]) + np.hypot(out[i, 3], out[i, 4])) + params.heading_margin)
+            if near.any():
+                local = local[~points_in_boxes(local, others[near]).any(axis=1)]
+        yaw, sure = fit_heading(local, out[i], params, r.floor)
+        if sure:
+            num += wrap_yaw(yaw - yaw0) / params.heading_std**2
+            den += 1.0 / params.heading_std**2
+        travel = None
+        if params.heading_travel_std > 0 and moving[i] and speed[i] >= params.heading_min_speed:
+            travel = (np.arctan2(vel[i, 1], vel[i, 0]), (vstd[i] / speed[i]) ** 2)
+            if past is not None and np.all(np.isfinite(past[i])):
+                chord = out[i, :2] - past[i]  # where the track went: the searched centre now
+                length = float(np.hypot(*chord))  # against an earlier observation
+                if length >= params.heading_min_chord:
+                    travel = (np.arctan2(chord[1], chord[0]), (params.search_std * 2 / length) ** 2)
+        if travel is not None:
+            d = wrap_yaw(travel[0] - yaw0)
+            d = wrap_yaw(d + np.pi) if abs(d) > np.pi / 2 else d  # modulo pi: keep the convention
+            if abs(d) <= params.heading_max_turn:  # a sideways velocity is noise, not a turn
+                s2 = params.heading_travel_std**2 + travel[1]
+                num += d / s2
+                den += 1.0 / s2
+                sure = True
+        if sure:
+            out[i, 6] = wrap_yaw(yaw0 + num / den)
+            changed[i] = True
+    return changed
+
+
+def _guided_info(out, boxes_in, std, results, final, free, m, fitted) -> StepInfo:
+    counts = np.zeros(m, dtype=np.int64)
+    fell = np.zeros(m, dtype=bool)
+    for i in free:
+        r = final.get(i, results[i])
+        fell[i] = results[i].fell_back
+        pts = r.crop_points
+        if pts is None or pts.shape[0] == 0:
+            continue
+        b = out[i]
+        dx, dy = pts[:, 0] - b[0], pts[:, 1] - b[1]
+        c, s = np.cos(b[6]), np.sin(b[6])
+        inside = (np.abs(dx * c + dy * s) <= b[3] / 2) & (np.abs(-dx * s + dy * c) <= b[4] / 2)
+        inside &= np.abs(pts[:, 2] - b[2]) <= b[5] / 2
+        counts[i] = int(inside.sum())
+    shift = np.hypot(out[:, 0] - boxes_in[:, 0], out[:, 1] - boxes_in[:, 1])
+    return StepInfo(counts, fell, fitted, shift, boxes_in.copy(), std.copy())
+
+
+def blend(pred: np.ndarray, searched: np.ndarray, pred_std, search_std: float, keep_yaw=None) -> np.ndarray:
     """Kalman-style blend of predicted and searched boxes (centre x, y and yaw).
 
     The searched box is read as a measurement of the position with std ``search_std``; the
     prediction has the filter's std. A track whose motion is well known (small std) is only
-    nudged by the points, a new track (large std) takes the searched position.
+    nudged by the points, a new track (large std) takes the searched position. ``keep_yaw``:
+    (M,) mask of boxes whose searched yaw is kept as it is (already a blend: a fitted heading).
     """
     s2 = np.asarray(pred_std, dtype=np.float64) ** 2
     w = s2 / (s2 + float(search_std) ** 2)
     out = searched.copy()
     out[:, :2] = pred[:, :2] + w[:, None] * (searched[:, :2] - pred[:, :2])
-    out[:, 6] = wrap_yaw(pred[:, 6] + w * wrap_yaw(searched[:, 6] - pred[:, 6]))
+    yaw = wrap_yaw(pred[:, 6] + w * wrap_yaw(searched[:, 6] - pred[:, 6]))
+    if keep_yaw is not None:
+        yaw = np.where(np.asarray(keep_yaw, dtype=bool), searched[:, 6], yaw)
+    out[:, 6] = yaw
     return out

@@ -91,10 +91,15 @@ def full_track(
 
 
 def track_times(track: list[Observation], dt: float) -> np.ndarray:
-    """Times of the observations; evenly ``dt`` apart (ending at 0) when any time is missing."""
+    """Times of the observations; evenly ``dt`` apart (ending at 0) when any time is missing.
+
+    Times may increase (carrying forward) or decrease (carrying backward: the history is given
+    in the order the frames were visited, so the latest visited frame is last), but strictly.
+    """
     if all(o.time is not None for o in track):
         t = np.array([o.time for o in track], dtype=np.float64)
-        if np.all(np.diff(t) > 0):
+        d = np.diff(t)
+        if np.all(d > 0) or (d.size and np.all(d < 0)):
             return t
     n = len(track)
     return (np.arange(n, dtype=np.float64) - (n - 1)) * dt

@@ -15,6 +15,8 @@ poses of a road vehicle barely roll or pitch.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sane.boxes import as_boxes, transform_boxes, wrap_yaw
@@ -144,6 +146,14 @@ class MotionModel:
         std = float(np.sqrt(max(P[0, 0] + P[1, 1], 0.0) / 2.0))
         return box, std
 
+    def predict_full(self, time: float) -> tuple[np.ndarray, float, float, np.ndarray, float]:
+        """``predict`` plus the yaw std (rad), the velocity (vx, vy) and its std (m/s) at ``time``."""
+        box, std = self.predict(time)
+        x, P = self._propagate(time)
+        yaw_std = float(np.sqrt(max(P[3, 3], 0.0)))
+        vel_std = float(np.sqrt(max(P[7, 7] + P[8, 8], 0.0) / 2.0))
+        return box, std, yaw_std, x[7:9].copy(), vel_std
+
     @property
     def velocity(self) -> np.ndarray:
         """(vx, vy) in the filter's frame (m/s)."""
@@ -186,12 +196,45 @@ def predict_boxes(
     pose_prev and time_prev). A track's filter runs in the world frame when pose_next and every
     one of its observations' poses are known, else in the sensor frame. The prediction time is
     ``time_next`` when every observation (and time_prev) has a time, else one period ``dt`` after
-    frame t.
+    frame t. "Next" may lie in the past (carrying backward): the history is then given in the
+    order the frames were visited (times decreasing) and the filter runs backward in time.
 
     prev_std: position std of prev_boxes (scalar or (M,); None: annotated boxes, see
     ``Observation.std``). Returns (M, 7) boxes, and with ``return_std`` also the (M,) predicted
     position std (m).
     """
+    pred = predict_tracks(prev_boxes, history, pose_prev, pose_next, params,
+                          time_prev=time_prev, time_next=time_next, prev_std=prev_std)
+    return (pred.boxes, pred.std) if return_std else pred.boxes
+
+
+@dataclass
+class Prediction:
+    """What the motion model expects of every box in the next frame (its LiDAR frame)."""
+
+    boxes: np.ndarray  # (M, 7)
+    std: np.ndarray  # (M,) position std (m)
+    yaw_std: np.ndarray  # (M,) yaw std (rad)
+    velocity: np.ndarray  # (M, 2) velocity in the next LiDAR frame's axes (m/s, per unit of time)
+    velocity_std: np.ndarray  # (M,) its std (m/s)
+    world: np.ndarray  # (M,) bool: the filter ran in the world frame (ego motion removed)
+    observations: np.ndarray  # (M,) observations the filter saw
+    past: np.ndarray | None = None  # (M, 2) centre of an earlier observation in the next LiDAR
+    # frame (world frame only, ``TrackingParams.heading_chord_frames`` back; NaN where none)
+
+
+def predict_tracks(
+    prev_boxes,
+    history=None,
+    pose_prev=None,
+    pose_next=None,
+    params: TrackingParams | None = None,
+    *,
+    time_prev: float | None = None,
+    time_next: float | None = None,
+    prev_std=None,
+) -> Prediction:
+    """``predict_boxes`` with everything the filter knows (see ``Prediction``)."""
     params = params or TrackingParams()
     prev = as_boxes(prev_boxes, name="prev_boxes")
     m = prev.shape[0]
@@ -212,16 +255,26 @@ def predict_boxes(
         for i in range(m)
     ]
     lidar_from_world = np.linalg.inv(pose_next) if pose_next is not None else None
-    out = np.zeros((m, 7))
-    std = np.zeros(m)
+    out = Prediction(np.zeros((m, 7)), np.zeros(m), np.zeros(m), np.zeros((m, 2)), np.zeros(m),
+                     np.zeros(m, dtype=bool), np.zeros(m, dtype=np.int64), np.full((m, 2), np.nan))
+    back = max(int(params.heading_chord_frames), 1)
     for i, tr in enumerate(tracks):
         world = _use_world(tr, pose_next)
         times = track_times(tr, params.dt)
         real_times = all(o.time is not None for o in tr) and times[-1] == tr[-1].time
-        t_next = time_next if (real_times and time_next is not None) else times[-1] + params.dt
+        if real_times and time_next is not None:
+            t_next = float(time_next)
+        else:  # one period on, in the direction the track was visited
+            t_next = times[-1] + (params.dt if len(times) < 2 or times[-1] >= times[-2] else -params.dt)
         model = fit_track(tr, times, world, params)
-        box, s = model.predict(t_next)
+        box, s, ys, vel, vs = model.predict_full(t_next)
         if world:
             box = transform_boxes(box, lidar_from_world)[0]
-        out[i], std[i] = box, s
-    return (out, std) if return_std else out
+            vel = lidar_from_world[:2, :2] @ vel
+        out.boxes[i], out.std[i], out.yaw_std[i] = box, s, ys
+        out.velocity[i], out.velocity_std[i] = vel, vs
+        out.world[i], out.observations[i] = world, min(len(tr), max(int(params.max_history), 1))
+        if world and len(tr) >= 2:
+            o = tr[-min(back, len(tr))]
+            out.past[i] = transform_boxes(transform_boxes(o.box, o.pose), lidar_from_world)[0, :2]
+    return out

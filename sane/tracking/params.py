@@ -93,13 +93,77 @@ class TrackingParams:
     """How far a searched position may be from the object (m), read as a measurement std: the
     final centre is the Kalman blend of prediction and search (0 disables the blend)."""
 
+    interpolation_search_std: float = 0.15
+    """``search_std`` for boxes filled between two keyframes (``sane.tracking.interpolate``): that
+    path is pinned at both ends by confirmed boxes, so it is trusted more than a one-sided
+    prediction (KITTI tracking, keyframes every 2 / 5 / 10 frames: 0.08 gave filled mean IoU
+    0.953 / 0.939 / 0.922, 0.15 gives 0.962 / 0.950 / 0.929)."""
+
+    # --- heading re-estimation (sane.tracking.heading) ---------------------------------------
+    heading: bool = True
+    """Re-fit the heading on the tracked points at every guided step (the L-shape criterion in a
+    window around the predicted yaw); off: the motion model's yaw is kept."""
+    heading_max_turn: float = 0.2
+    """Half-width of the yaw window around the prediction (rad): how far a rigid object may turn
+    between two frames beyond what the motion model expects."""
+    heading_step: float = 0.01
+    heading_margin: float = 0.3
+    """The points fitted: inside the searched box enlarged by this (m) in length and width."""
+    heading_min_points: int = 40
+    heading_max_points: int = 1500
+    heading_min_elongation: float = 1.6
+    heading_min_length: float = 2.5
+    """Only boxes at least this long (m) and this much longer than wide have faces that tell a
+    heading: vehicles. A pedestrian has no faces, and a rider on a bike is no rectangle (the fit
+    turned KITTI's cyclists away from their heading)."""
+    heading_min_contrast: float = 0.03
+    """The best candidate's score must beat the window's worst by this share, else the fit is
+    flat and refused."""
+    heading_std: float = 0.03
+    """How far a fitted heading may be from the object's (rad), read as a measurement std: the
+    final yaw is the Kalman blend of predicted and fitted yaw."""
+    heading_travel_std: float = 0.1
+    """The direction of travel of a moving track read as a measurement of its yaw (rad; 0: off):
+    drift and the filter's lag in turns. Turns the riders and pedestrians whose points tell no
+    heading."""
+    heading_chord_frames: int = 5
+    """The direction of travel is the chord from the track's observation this many frames back
+    to the searched centre (the filter's velocity lags in a turn), when that chord is at least
+    ``heading_min_chord`` (m) long; else the filter's velocity."""
+    heading_min_chord: float = 1.0
+    heading_min_speed: float = 2.0
+    """Speed (m/s, world frame) from which the direction of travel decides which end is the front."""
+
+    # --- size --------------------------------------------------------------------------------
+    rigid_size: bool = True
+    """Carried boxes keep exactly the size they were given (a rigid object does not change size);
+    off: the filter's running estimate."""
+
+    # --- carry to the end (sane.tracking.carry) ---------------------------------------------
+    stop_min_points: int = 10
+    """Fewer points than this in a carried box: the object has left (or is hidden) and the carry
+    stops."""
+    stop_max_range: float = 80.0
+    """A carried box farther than this from the sensor (m) is out of range: the carry stops."""
+    stop_count_ratio: float = 0.2
+    """The fit is unsure when the box holds fewer points than this share of the track's median
+    count over its recent frames (an occlusion, or the box slid onto something else)."""
+    stop_max_shift: float = 1.5
+    """The fit is unsure when the search moved the box more than this (m) from the prediction."""
+
     def __post_init__(self):
-        positive = ("dt", "stride", "refine_stride", "backtrack_step", "padding_sigmas")
+        positive = ("dt", "stride", "refine_stride", "backtrack_step", "padding_sigmas", "heading_step",
+                    "heading_std", "heading_max_points")
         for name in positive:
             if not float(getattr(self, name)) > 0:
                 raise InputError(f"tracking params: {name} must be > 0, got {getattr(self, name)}")
-        non_negative = ("padding", "min_padding", "refine_padding", "search_std", "overlap_area",
-                        "accel_std", "yaw_accel_std", "size_std", "ground_margin", "min_points")
+        non_negative = (
+            "padding", "min_padding", "refine_padding", "search_std", "overlap_area", "accel_std",
+            "yaw_accel_std", "size_std", "ground_margin", "min_points", "heading_max_turn", "heading_margin",
+            "heading_min_points", "heading_min_elongation", "heading_min_length", "heading_min_contrast",
+            "heading_min_speed", "heading_travel_std", "heading_min_chord", "stop_min_points",
+            "stop_max_range", "stop_count_ratio", "stop_max_shift", "interpolation_search_std",
+        )
         for name in non_negative:
             if float(getattr(self, name)) < 0:
                 raise InputError(f"tracking params: {name} must be >= 0, got {getattr(self, name)}")

@@ -74,6 +74,37 @@ def test_kitti_tracking_targets(kitti_tracking_dir):
     assert result["methods"]["copy"]["iou_1"] < guided["iou_1"]
 
 
+def test_oneclick_start_keys(short_json_scene):
+    result = bench.run(_args(short_json_scene, steps=2, start="oneclick", methods="motion,guided"))
+    assert result["start"] == "oneclick"
+    assert result["oneclick_tried"] == 6 and 0 < result["oneclick_started"] <= 6  # 3 tracks x 2 starts
+    assert result["pairs"] == 6 and set(result["horizons"]["guided"]) == {"1", "2"}
+    ref = bench.run(_args(short_json_scene, steps=2, methods="guided"))
+    assert ref["start"] == "reference" and "oneclick_started" not in ref
+    with pytest.raises(SystemExit):
+        _args(short_json_scene, start="magic")
+
+
+def test_ten_step_horizons(short_json_scene):
+    result = bench.run(_args(short_json_scene, steps=10, methods="guided"))
+    assert set(result["horizons"]["guided"]) == {str(h) for h in range(1, 11)}
+    assert {"iou_10", "recall_10"} <= set(result["methods"]["guided"])
+
+
+def test_kitti_tracking_ten_step_targets(kitti_tracking_dir):
+    """The issue's bars on 10-step chains: guided from the reference IoU >= 0.85 and recall >= 0.95
+    at step 10, from the one-click start recall >= 0.85; guided beats motion at every horizon."""
+    ref = bench.run(_args(kitti_tracking_dir, steps=10, methods="motion,guided"))
+    g = ref["methods"]["guided"]
+    assert ref["chains_K"] > 0
+    assert g["iou_10"] >= 0.85 and g["recall_10"] >= 0.95
+    for start in (ref, bench.run(_args(kitti_tracking_dir, steps=10, start="oneclick", methods="motion,guided"))):
+        for h, v in start["horizons"]["guided"].items():
+            assert v["iou"] > start["horizons"]["motion"][h]["iou"], (start["start"], h)
+        if start["start"] == "oneclick":
+            assert start["methods"]["guided"]["recall_10"] >= 0.85
+
+
 def test_command_line_prints_and_writes_json(short_json_scene, tmp_path):
     import json
     import os
