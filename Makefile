@@ -7,7 +7,7 @@ HOST   ?= 127.0.0.1
 PORT   ?= 8000
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test check bench clean screenshots load-bench
+.PHONY: setup demo test check bench clean screenshots load-bench recovery-bench
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -52,6 +52,10 @@ bench: setup
 LOAD_BENCH_ARGS ?=
 load-bench: setup
 	$(PY) scripts/load_bench.py --start --annotators 50 --seconds 60 $(LOAD_BENCH_ARGS)
+
+# A Celery worker SIGKILLed mid-precompute: its jobs are done again within 5 minutes (about 5 minutes).
+recovery-bench: setup
+	$(PY) scripts/recovery_bench.py $(RECOVERY_BENCH_ARGS)
 
 # The README's screenshots (docs/screenshots/*.png): the browser test of one worker's session on the
 # real KITTI sequence, its screenshots pointed there (a plain test run writes them to a temporary folder).

@@ -26,7 +26,9 @@ p95_ms, p99_ms, errors, and server_p50_ms/server_p95_ms/server_p99_ms: the serve
 ``Server-Timing`` header, without network and queueing}), ``oneclick_server`` (the server time of
 one-clicks whose web process met the frame for the first time, ``first``: it loaded the frame's
 stored context, against ``later`` ones; ``oneclick_idle`` the same on the fresh server before the load,
-each frame clicked 6 times by one annotator), ``errors`` (non-2xx answers other than 429, transport failures, and sync
+each frame clicked 6 times by one annotator), ``track_flood`` (``scripts/track_flood.py`` before the
+load: three 2000-box track requests at once, then three with 2000 obstacles; their statuses and
+/healthz meanwhile), ``errors`` (non-2xx answers other than 429, transport failures, and sync
 writes the server refused), ``acknowledged_saves`` (creates and updates answered 200/201 with a
 version) and ``lost_saves`` (those missing from the database afterwards, or there with an older
 version). Exits 1 when anything was lost or errored. Cleans up (drops the db, flushes the redis db,
@@ -204,6 +206,20 @@ def idle_oneclick_probe(server: str, plan: dict, rounds: int = 6) -> dict:
             if clicks:
                 client.call("oneclick", "POST", f"frames/{frame}/oneclick/", {"click": clicks[0]["click"]})
     return stats.oneclick_first_and_later()
+
+
+def track_flood(server: str, plan: dict, env: dict) -> dict:
+    """``scripts/track_flood.py`` on the fresh server: three 2000-box track requests at once, and
+    three with 2000 obstacles, while /healthz is timed. Each must be refused (4xx) at once."""
+    a = plan["assignments"][0]
+    out = {}
+    for name, extra in (("boxes", ["--boxes", "2000"]), ("obstacles", ["--boxes", "2", "--obstacles", "2000"])):
+        line = run([PY, "scripts/track_flood.py", "--server", server, "--assignment", str(a["id"]),
+                    "--capability", a["capability"], "--requests", "3", *extra], env, f"track flood ({name})")
+        got = json.loads(line.strip().splitlines()[-1])
+        out[name] = {"statuses": [t["status"] for t in got["track"]], "max_s": max(t["s"] or 0 for t in got["track"]),
+                     "healthz": got["healthz"]}
+    return out
 
 
 def annotator(client: Client, plan: dict, index: int, think: float, iterations: int, stats: Stats):
@@ -423,6 +439,7 @@ def main(argv=None) -> int:
             wait_healthy(server, proc)
         setup_s = time.monotonic() - t_setup
         idle = idle_oneclick_probe(server, plan) if args.start else None
+        flood = track_flood(server, plan, env) if args.start else None
 
         stats = Stats()
         deadline = time.monotonic() + seconds
@@ -445,7 +462,7 @@ def main(argv=None) -> int:
         out = {"annotators": n, "seconds": round(ran_s, 1), "setup_seconds": round(setup_s, 1),
                "think_s": args.think, "rate_limits": "off" if args.start else "server's (429 waited out)",
                "endpoints": endpoints, "oneclick_server": stats.oneclick_first_and_later(),
-               "oneclick_idle": idle, "errors": errors, "refused_sync_ops": stats.refused_ops,
+               "oneclick_idle": idle, "track_flood": flood, "errors": errors, "refused_sync_ops": stats.refused_ops,
                "throttled": stats.throttled, "acknowledged_saves": len(stats.saves),
                "boxes_checked": check["checked_boxes"], "lost_saves": check["lost"],
                "error_examples": stats.error_examples[:5], "lost_examples": check["lost_examples"][:5]}
