@@ -5,6 +5,8 @@ object at the protocol's simulated click (``sane.metrics``), score the box by BE
 time scikit-learn's DBSCAN (SAnE/Latte's eps=0.45, min_samples=30) on the bird's-eye foreground of
 the whole frame: the per-click cost the paper replaced, measured in the same run on the same
 points. ``evaluate_oneclick`` is reused by the segmentation benchmark with other segmenters.
+The heading is scored too (``heading_within_30``, ``heading_flipped``): a BEV IoU does not see a
+box turned by 180 degrees, a worker does. Several ``--data`` folders are also pooled.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from sane.io import load_dataset
 from sane.iou import bev_iou
 from sane.metrics import (
+    class_group,
     per_class_summary,
     percentile_ms,
     scored_objects,
@@ -38,15 +41,59 @@ def dbscan_frame_seconds(xy: np.ndarray) -> float:
     return time.perf_counter() - t0
 
 
+HEADING_TOL = np.deg2rad(30.0)  # a heading within this of the reference counts as right ...
+
+
+def heading_errors(boxes, refs) -> np.ndarray:
+    """Absolute heading error (radians, in [0, pi]) of each box against its reference; NaN where
+    there is no box. The reference's yaw is a direction (KITTI ``ry`` tells the front), so a box
+    turned by 180 degrees is off by pi."""
+    out = np.full(len(refs), np.nan)
+    for i, (box, ref) in enumerate(zip(boxes, refs)):
+        if box is not None:
+            d = (float(box[6]) - float(ref[6]) + np.pi) % (2.0 * np.pi) - np.pi
+            out[i] = abs(d)
+    return out
+
+
+def heading_summary(errors) -> dict:
+    """``heading_within_30``: share of the objects whose box heading lies within 30 degrees of the
+    reference; ``heading_flipped``: share off by 180 +- 30 degrees (the front and back swapped).
+    Over every scored object, as recall: a click that gave no box is neither."""
+    e = np.asarray(errors, dtype=np.float64)
+    if e.size == 0:
+        return {"heading_within_30": 0.0, "heading_flipped": 0.0}
+    ok = np.isfinite(e)
+    return {"heading_within_30": float(np.mean(ok & (np.where(ok, e, np.inf) <= HEADING_TOL))),
+            "heading_flipped": float(np.mean(ok & (np.where(ok, e, 0.0) >= np.pi - HEADING_TOL)))}
+
+
+def _with_heading(per_class: dict, errors, classes) -> dict:
+    """``per_class`` with the heading keys added to each entry (classes and the vehicle group)."""
+    e = np.asarray(errors, dtype=np.float64)
+    classes = list(classes)
+    for name, row in per_class.items():
+        if name == "vehicle":
+            mask = [class_group(c) == "vehicle" for c in classes]
+        else:
+            mask = [c == name for c in classes]
+        row.update(heading_summary(e[np.asarray(mask, dtype=bool)]))
+    return per_class
+
+
 def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | None = None,
-                      min_points: int = 20, dbscan: bool = True, details: bool = False) -> dict:
+                      min_points: int = 20, dbscan: bool = True, details: bool = False,
+                      class_hint: bool = False, raw: bool = False) -> dict:
     """Run the one-click protocol over every frame of ``scenes``.
 
     ``segmenter``: a registered name or a Segmenter object (None: geometric). The click latency
     is one ``one_click`` call; the per-frame context (segmentation included) is timed apart as
     ``context_ms_p50``. An object whose simulated click finds no point, or whose click fails,
     scores IoU 0. Returns the benchmark keys of docs/architecture.md ("Evaluation protocol"); with
-    ``details`` also ``clicks``, one record per scored object.
+    ``details`` also ``clicks``, one record per scored object. ``class_hint``: each click is told
+    the reference's class, as a tool would whose annotator picks the class before clicking (off:
+    the protocol, the class is guessed). ``raw``: also ``_raw`` (per-object IoU, class, heading
+    error and click seconds), for pooling several folders.
     """
     if segmenter is None or isinstance(segmenter, str):
         seg = get_segmenter(segmenter or "geometric")
@@ -55,6 +102,7 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
     seg_name = getattr(seg, "name", type(seg).__name__)
     prm = params or OneClickParams()
     ious, classes, click_s, context_s, dbscan_s, records = [], [], [], [], [], []
+    boxes, refs = [], []
     failures = 0
     frames = 0
     for scene in scenes:
@@ -75,7 +123,8 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
                 result = None
                 if click is not None:
                     t1 = time.perf_counter()
-                    result = one_click(ctx, click, prm)
+                    hint = labels.classes[m] if class_hint else None
+                    result = one_click(ctx, click, prm, class_name=hint)
                     click_s.append(time.perf_counter() - t1)
                     if result.ok:
                         iou = float(bev_iou(result.box, ref))
@@ -83,6 +132,8 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
                     failures += 1
                 ious.append(iou)
                 classes.append(labels.classes[m])
+                boxes.append(result.box if result is not None and result.ok else None)
+                refs.append(ref)
                 if details:
                     records.append({
                         "scene": scene.scene_id, "frame": frame.frame_id, "object": int(m),
@@ -96,6 +147,8 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
                     })
             frame.drop_points()
     out = summarize_ious(ious)
+    yaw_err = heading_errors(boxes, refs)
+    out.update(heading_summary(yaw_err))
     click_p50 = percentile_ms(click_s, 50)
     dbscan_p50 = percentile_ms(dbscan_s, 50)
     out.update({
@@ -105,18 +158,46 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
         "dbscan_latency_ms_p50": dbscan_p50,
         "speedup_vs_dbscan": dbscan_p50 / click_p50 if click_p50 > 0 and dbscan_s else 0.0,
         "segmenter": seg_name,
-        "per_class": per_class_summary(ious, classes),
+        "per_class": _with_heading(per_class_summary(ious, classes), yaw_err, classes),
         "frames": frames,
         "failed_clicks": failures,
         "mode": prm.mode,
     })
+    if class_hint:
+        out["class_hint"] = True
     if details:
+        for rec, err in zip(records, yaw_err):
+            rec["heading_error_deg"] = None if not np.isfinite(err) else float(np.rad2deg(err))
         out["clicks"] = records
+    if raw:
+        out["_raw"] = {"ious": list(ious), "classes": list(classes), "heading_errors": yaw_err.tolist(),
+                       "click_s": list(click_s)}
+    return out
+
+
+def pooled_summary(runs: list[dict]) -> dict:
+    """The accuracy and heading keys, and the click latency, over the objects of several runs
+    (each from ``evaluate_oneclick(..., raw=True)``) taken together."""
+    ious = [v for r in runs for v in r["_raw"]["ious"]]
+    classes = [c for r in runs for c in r["_raw"]["classes"]]
+    errors = np.array([v for r in runs for v in r["_raw"]["heading_errors"]], dtype=np.float64)
+    click_s = [v for r in runs for v in r["_raw"]["click_s"]]
+    out = summarize_ious(ious)
+    out.update(heading_summary(errors))
+    out.update({
+        "latency_ms_p50": percentile_ms(click_s, 50),
+        "latency_ms_p95": percentile_ms(click_s, 95),
+        "per_class": _with_heading(per_class_summary(ious, classes), errors, classes),
+        "frames": sum(r["frames"] for r in runs),
+        "failed_clicks": sum(r["failed_clicks"] for r in runs),
+    })
     return out
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--data", required=True, help="a data folder (any supported layout)")
+    parser.add_argument("--data", required=True, nargs="+",
+                        help="a data folder (any supported layout); with several, the output adds "
+                             "``folders`` (each folder's result) and ``pooled`` (all objects together)")
     parser.add_argument("--min-points", type=int, default=20,
                         help="score reference boxes with at least this many points (default 20)")
     parser.add_argument("--segmenter", default="geometric", help="segmenter name (default geometric)")
@@ -124,11 +205,33 @@ def add_arguments(parser) -> None:
                         help="one-click clustering: region growing (default) or local DBSCAN")
     parser.add_argument("--no-dbscan", action="store_true",
                         help="skip the whole-frame DBSCAN baseline timing")
+    parser.add_argument("--class-hint", action="store_true",
+                        help="tell each click the reference's class (a tool whose annotator picks the "
+                             "class first); default: the class is guessed, as the protocol says")
 
 
 def run(args) -> dict:
-    scenes = load_dataset(args.data)
-    out = evaluate_oneclick(scenes, args.segmenter, OneClickParams(mode=args.mode),
-                            args.min_points, dbscan=not args.no_dbscan)
-    out["data"] = str(args.data)
-    return out
+    folders = [args.data] if isinstance(args.data, str) else list(args.data)
+    runs = []
+    for folder in folders:
+        out = evaluate_oneclick(load_dataset(folder), args.segmenter, OneClickParams(mode=args.mode),
+                                args.min_points, dbscan=not args.no_dbscan,
+                                class_hint=getattr(args, "class_hint", False), raw=len(folders) > 1)
+        out["data"] = str(folder)
+        runs.append(out)
+    if len(runs) == 1:
+        return runs[0]
+    pooled = pooled_summary(runs)
+    for r in runs:
+        r.pop("_raw")
+    # the top level keeps the single-folder shape, its numbers those of every object together
+    top = dict(runs[0])
+    top.update(pooled)
+    for key in ("context_ms_p50", "dbscan_latency_ms_p50"):
+        top[key] = float(np.median([r[key] for r in runs]))
+    p50 = top["latency_ms_p50"]
+    top["speedup_vs_dbscan"] = top["dbscan_latency_ms_p50"] / p50 if p50 > 0 and top["dbscan_latency_ms_p50"] else 0.0
+    top["data"] = [str(f) for f in folders]
+    top["pooled"] = pooled
+    top["folders"] = {str(f): r for f, r in zip(folders, runs)}
+    return top

@@ -4,9 +4,12 @@ Steps: check the click; seed with the foreground near it; grow every seed group 
 that is large and near (a lone point seen through a window does not win over the car body); when
 that group is tiny, snap to the group whose face crosses the click's line of sight; split a
 cluster larger than any plausible object by cutting it with a smaller radius (two parked cars, a
-car against a hedge), and a group of people by their heads; fit the box (see ``fit``); add the
-pieces lying where the fitted object may hide (a sparse far car falls apart) and fit again. Every
-bad click ends in ``ok=False`` with a reason, never in an exception or a garbage box.
+car against a hedge), and a group of people by their heads (apart, or touching: their height
+profile, see ``people``); drop a pole from a person; fit the box (see ``fit``; ``heading`` picks
+its front); add the pieces lying where the fitted object may hide (a sparse far car falls apart)
+and fit again. The annotator's class, when the tool passes it, sets the size the cluster is split
+to and the box's class. Every bad click ends in ``ok=False`` with a reason, never in an exception
+or a garbage box.
 """
 
 from __future__ import annotations
@@ -22,9 +25,12 @@ from scipy.spatial import cKDTree
 from sane.oneclick.context import FrameContext
 from sane.oneclick.fit import fit_cluster, guess_class, thin_bev, top_band_span
 from sane.oneclick.grow import dbscan_components, grow_components, growth_radius, split_components
+from sane.oneclick.localground import local_ground
 from sane.oneclick.lshape import fit_rectangle, rectangle_at
 from sane.oneclick.params import SIZE_PRIORS, OneClickParams
+from sane.oneclick.people import pole_mask, split_people_profile
 from sane.oneclick.structure import drop_far_sheet
+from sane.scene import PEDESTRIAN_CLASSES, VEHICLE_CLASSES
 from sane.segmentation.base import CYCLIST, PEDESTRIAN, VEHICLE
 
 NO_OBJECT = "no object here"
@@ -151,7 +157,8 @@ def _oversize(rect, cls: str) -> bool:
     return _too_big(rect.extent, SIZE_PRIORS[cls])
 
 
-def _merge_pieces(ctx: FrameContext, fg_pts: np.ndarray, fit, prm: OneClickParams):
+def _merge_pieces(ctx: FrameContext, fg_pts: np.ndarray, fit, prm: OneClickParams,
+                  cut: np.ndarray | None = None):
     """The cluster plus the foreground lying where the fitted object may hide (``fit.reach``):
     the pieces of a sparse, far or dark object that the growing radius did not bridge. None when
     there is nothing to add."""
@@ -169,6 +176,8 @@ def _merge_pieces(ctx: FrameContext, fg_pts: np.ndarray, fit, prm: OneClickParam
     hag = ctx.vox_hag[near]
     inside &= (hag >= prm.grow_min_height) & (hag <= fit.top_above_ground + 0.3)
     voxels = near[inside]
+    if cut is not None and cut.size:  # what a split cut away is another object, not a piece
+        voxels = voxels[~np.isin(voxels, cut)]
     if voxels.size == 0:
         return None
     extra = ctx.voxel_points(voxels)
@@ -212,8 +221,9 @@ def _split_people(ctx: FrameContext, voxels: np.ndarray, click: np.ndarray) -> n
     return voxels[owner == mine]
 
 
-def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict):
-    """Voxel cluster of the click (region growing), or None."""
+def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict, known: str | None = None):
+    """Voxel cluster of the click (region growing), or None. ``known``: the class the user chose
+    (a key of SIZE_PRIORS), which sets the size a cluster is split down to."""
     seeds = np.asarray(ctx.tree.query_ball_point(ctx.to_grow(click), prm.seed_radius), dtype=np.int64)
     if seeds.size == 0:
         return None
@@ -236,6 +246,8 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict)
     if not prm.split_oversize:
         return cluster
     rect, top, cls = _shape(ctx, cluster, prm)
+    cls = known or cls
+    whole = cluster
     # the radius the cluster was grown with, where the click is; each round cuts it again
     r = float(growth_radius(np.hypot(*click[:2]), prm.radius, prm.radius_per_metre, prm.max_radius))
     rounds = 0
@@ -250,13 +262,20 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict)
             break
         cluster = smaller
         rect, top, cls = _shape(ctx, cluster, prm)
+        cls = known or cls
     diag["split_rounds"] = rounds
     # a group of people may look like a car by its footprint: their heads tell them apart
     person_sized = top <= 2.3 and max(rect.extent) <= 3.0
-    if prm.split_people and cls in ("Pedestrian", "Cyclist", "Car") and person_sized:
+    people = ("Pedestrian",) if known else ("Pedestrian", "Cyclist", "Car")
+    if prm.split_people and cls in people and person_sized:
         before = cluster.size
         cluster = _split_people(ctx, cluster, click)
+        # heads that touch: the group's height profile parts them (not in the pieces of a cut
+        # oversize cluster: those are fragments of something bigger, such as cars in a row)
+        if cluster.size == before and rounds == 0:
+            cluster = cluster[split_people_profile(ctx.vox_centres[cluster, :2], ctx.vox_hag[cluster], click)]
         diag["people_split"] = bool(cluster.size < before)
+    diag["_cut"] = np.setdiff1d(whole, cluster)
     return cluster
 
 
@@ -282,11 +301,29 @@ def _dbscan(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dic
     return pts[labels == best]
 
 
-def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = None) -> OneClickResult:
-    """Box of the object under ``click_xyz`` ((3,) LiDAR frame), or ok=False with the reason."""
+def _known_class(class_name) -> str | None:
+    """The size-prior class of a user's class name (``Person_sitting`` is sized as a pedestrian),
+    or None for no class, or one the engine has no size for (``Misc``, a project's own)."""
+    if class_name is None:
+        return None
+    name = str(class_name)
+    if name in PEDESTRIAN_CLASSES:
+        return "Pedestrian"
+    return name if name in SIZE_PRIORS else None
+
+
+def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = None,
+              class_name: str | None = None) -> OneClickResult:
+    """Box of the object under ``click_xyz`` ((3,) LiDAR frame), or ok=False with the reason.
+
+    ``class_name``: the class the annotator chose before clicking, when the tool knows it (a KITTI
+    name); the cluster is then split down to that class's size and fitted as one. None (the
+    default): the class is guessed from the size, as before.
+    """
     t0 = time.perf_counter()
     prm = params or OneClickParams()
     ctx = context
+    known = _known_class(class_name)
     click = _parse_click(click_xyz)
     if click is None:
         return _fail("invalid click: expected three finite coordinates", t0)
@@ -300,8 +337,9 @@ def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = 
     if prm.mode == "dbscan":
         fg_pts = _dbscan(ctx, click, prm, diag)
     else:
-        voxels = _grow(ctx, click, prm, diag)
+        voxels = _grow(ctx, click, prm, diag, known)
         fg_pts = None if voxels is None else ctx.voxel_points(voxels)
+    cut = diag.pop("_cut", None)  # voxels a split cut away from the cluster (kept out of the JSON)
     if fg_pts is None or fg_pts.size == 0:
         above = float(ctx.ground.height_above(click[None])[0])
         where = "the click is on the ground" if above < 0.3 else "no foreground points near the click"
@@ -313,18 +351,31 @@ def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = 
         kept = drop_far_sheet(ctx, fg_pts)
         diag["structure_points"] = int(fg_pts.size - kept.size)
         fg_pts = kept
+    if prm.drop_poles and prm.mode == "grow" and known not in VEHICLE_CLASSES:
+        xyz = ctx.fg_xyz[fg_pts]
+        rest = pole_mask(xyz, ctx.ground.height_above(xyz))
+        if rest is not None:
+            diag["pole_points"] = int(fg_pts.size - np.count_nonzero(rest))
+            fg_pts = fg_pts[rest]
     cls = _segmenter_class(ctx, fg_pts)
     diag["class_source"] = "segmenter" if cls else "size"
+    if known is not None:
+        cls, diag["class_source"] = known, "user"
+    elif diag.get("people_split") and cls is None:
+        cls, diag["class_source"] = "Pedestrian", "people split"  # the split saw heads
     xyz = ctx.fg_xyz[fg_pts]
     # a segmenter's "vehicle" leaves the size to tell Car, Van or Truck
-    fit = fit_cluster(xyz, ctx.ground, prm, class_name=cls, visibility=ctx.range_image)
-    if prm.merge_pieces and prm.mode == "grow" and fit.reach is not None:
-        merged = _merge_pieces(ctx, fg_pts, fit, prm)
+    ground = local_ground(ctx.ground, xyz, prm) if prm.mode == "grow" else ctx.ground
+    diag["ground_capped"] = ground is not ctx.ground
+    fit = fit_cluster(xyz, ground, prm, class_name=cls, visibility=ctx.range_image)
+    # pieces are what a sparse object falls into; the people a split parted are no such pieces
+    if prm.merge_pieces and prm.mode == "grow" and fit.reach is not None and not diag.get("people_split"):
+        merged = _merge_pieces(ctx, fg_pts, fit, prm, cut)
         if merged is not None and prm.drop_structures:
             merged = drop_far_sheet(ctx, merged)
             merged = None if merged.size <= fg_pts.size else merged
         if merged is not None:
-            refit = fit_cluster(ctx.fg_xyz[merged], ctx.ground, prm, class_name=cls,
+            refit = fit_cluster(ctx.fg_xyz[merged], ground, prm, class_name=cls,
                                 visibility=ctx.range_image)
             prior = SIZE_PRIORS.get(refit.class_name)
             if prior is None or not _too_big(refit.diagnostics["observed_extent"], prior):

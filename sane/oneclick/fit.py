@@ -7,7 +7,9 @@ The heading (which rectangle axis is the length), and for a vehicle of unknown k
 a Car, a Van or a Truck, is the choice whose grown size (and top) is closest to the class's
 typical one, which fixes end-on cars whose visible width looks like a length. The height runs from
 the ground model under the box to the cluster's top, never from the lowest point seen (a bumper,
-a wheel arch). Every tuning value is a field of ``OneClickParams``.
+a wheel arch). The rectangle gives the heading's line; which end is the front comes last
+(``heading``). A pedestrian's box is centred on the mean of its points, not on its grown outline.
+Every tuning value is a field of ``OneClickParams``.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from sane.boxes import bev_corners, wrap_yaw
 from sane.errors import InputError
 from sane.ground import GroundModel, plane_height_at
 from sane.oneclick.context import RangeImage
+from sane.oneclick.heading import orient_box
 from sane.oneclick.lshape import (
     RectFit,
     fit_rectangle,
@@ -28,7 +31,7 @@ from sane.oneclick.lshape import (
 )
 from sane.oneclick.params import PRINCIPAL_AXIS_CLASSES, SIZE_PRIORS, OneClickParams, SizePrior
 from sane.oneclick.sight import Allowance, floor_to_min, grow_to_prior
-from sane.scene import VEHICLE_CLASSES
+from sane.scene import PEDESTRIAN_CLASSES, VEHICLE_CLASSES
 
 
 @dataclass
@@ -53,8 +56,11 @@ def guess_class(extent, top: float, top_span: float, params: OneClickParams | No
         return "Pedestrian"
     if person_like and big <= 2.4 and small <= 1.2:
         return "Cyclist"
-    if top > 2.6 or big > 7.0:  # vans stay under 2.6 m, trucks 2.7-4 m
+    # vans stay under 2.6 m, trucks 2.7-4 m; a long cluster no taller than a car is cars in a row
+    if top > 2.6 or (big > 7.0 and top > prm.truck_min_top):
         return "Truck"
+    if big > 5.6 and top <= prm.truck_min_top:
+        return "Car"
     if top > 1.9 or big > 5.6:  # cars stand 1.4-1.7 m, vans 1.9-2.5 m
         return "Van"
     return "Car"
@@ -90,7 +96,7 @@ def rect_to_box(rect_lo, rect_hi, theta: float, length_axis: int, bottom: float,
     ext = np.asarray(rect_hi) - np.asarray(rect_lo)
     length, width = (ext[0], ext[1]) if length_axis == 0 else (ext[1], ext[0])
     yaw = theta if length_axis == 0 else theta + np.pi / 2.0
-    yaw = float(np.mod(yaw + np.pi / 2.0, np.pi) - np.pi / 2.0)  # heading sign is not observable
+    yaw = float(np.mod(yaw + np.pi / 2.0, np.pi) - np.pi / 2.0)  # the line only: orient_box picks the front
     h = max(top - bottom, 0.0)
     return np.array([centre[0], centre[1], (top + bottom) / 2.0, length, width, h, wrap_yaw(yaw)])
 
@@ -185,6 +191,7 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
                 prior: SizePrior | None = None, yaw_hint: float | None = None) -> BoxFit:
     """Fit a box to one object's points (n, 3) standing on ``ground``."""
     xyz = np.asarray(xyz, dtype=np.float64)[:, :3]
+    user_size = prior is not None  # a user's box (re-fit): its size and place are the evidence
     hag = ground.height_above(xyz)
     body = xyz[hag >= params.min_height_above_ground]
     if body.shape[0] < 3:
@@ -259,9 +266,16 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
         lo, hi = rect.lo, rect.hi
         reach = (rect.theta, lo, hi)
     box = rect_to_box(lo, hi, rect.theta, length_axis, 0.0, 1.0)
+    if class_name in PEDESTRIAN_CLASSES and params.person_centre_from_mean and not user_size:
+        # a person's scan is the near half of a round body: the box centre lies just behind the
+        # mean of the points (not where a rectangle grown from the seen outline puts it)
+        mean_xy = body[:, :2].mean(axis=0)
+        sight = mean_xy / max(float(np.linalg.norm(mean_xy)), 1e-6)
+        box[:2] = mean_xy + params.person_centre_behind * sight
     bottom = ground_under(box, ground)
     top = max(top_z, bottom + 0.1)
     box[2], box[5] = (top + bottom) / 2.0, top - bottom
+    box, diag["heading_cue"] = orient_box(box, xyz[keep], hag[keep], class_name, params, yaw_hint)
     diag["length_axis"] = length_axis
     return BoxFit(box, class_name, diag, reach=reach, top_above_ground=obj_height)
 

@@ -75,6 +75,18 @@ class OneClickParams:
     """Drop a straight vertical sheet (fence, wall, hedge) that stands behind the rest of the
     cluster, as seen from the sensor, and runs on past it: no face of the object (see
     ``structure``)."""
+    ground_disc: float = 3.0
+    """Metres around a cluster's footprint where the ground map's low envelope is taken; the map
+    under the object is capped a little above it (see ``localground``: a far vehicle's underside
+    lifts the map). 0 turns the cap off."""
+    ground_floor_quantile: float = 10.0
+    """Percentile of the map's heights in that disc taken as its low envelope."""
+    ground_cap_above: float = 0.45
+    """Metres above the low envelope the map may rise under the object: a kerb (0.15 m) and a
+    gentle slope across the disc; a lifted map runs 0.5-0.8 m up."""
+    drop_poles: bool = True
+    """Drop a pole (and its sign) from a person-sized cluster: a narrow column reaching above any
+    person's head (see ``people.pole_mask``)."""
     split_people: bool = True
     """Split a person-sized cluster whose top (heads) falls into several separate groups."""
 
@@ -125,9 +137,35 @@ class OneClickParams:
     person_top_span: float = 0.7
     """A cluster whose top quarter (head, shoulders) is narrower than this (m) may be a person
     (``guess_class``)."""
+    truck_min_top: float = 1.9
+    """A cluster longer than a car is a van or a truck only when it stands taller than this (m,
+    a car's 1.4-1.7 m and a margin): a long cluster no taller than a car is cars touching (parked
+    in a row), to be split, not one truck."""
     vehicle_class_bias: dict[str, float] = field(default_factory=lambda: {"Car": 0.0, "Van": 1.0, "Truck": 2.0})
     """Cost added per vehicle class when the fit picks which vehicle an unknown one is: a small
     preference for the common vehicle when two explain the points equally well."""
+
+    person_centre_from_mean: bool = True
+    """A pedestrian's box is centred on the mean of its points (moved ``person_centre_behind``
+    away from the sensor), at its class size: a rectangle grown from a person's seen outline
+    lands a quarter of a metre off."""
+    person_centre_behind: float = 0.05
+    """Metres behind the points' mean, along the line of sight, where a person's centre lies: the
+    scanner sees the near half of a body about 0.3 m deep, densest where it faces the sensor."""
+
+    # --- heading direction (which end is the front; see ``heading``) ----------------------------
+    heading_from_shape: bool = True
+    """Pick a vehicle's front from its height profile (lower end: bonnet or cab), else from the
+    traffic side; off, every box faces the sensor's +x half (the old behaviour)."""
+    heading_end_points: int = 3
+    """Points an end third of the box needs for its top height to count."""
+    heading_min_step: float = 0.1
+    """Metres the two end thirds' tops must differ by to tell the front."""
+    traffic_side: str = "none"
+    """``right`` or ``left``-hand traffic, or ``none``: with no profile, a vehicle beside the
+    sensor's lane on the oncoming side faces the sensor (-x), any other drives its way (+x)."""
+    lane_half_width: float = 1.75
+    """Metres from the sensor's line to the oncoming lanes (half a 3.5 m lane)."""
 
     # --- growing a box where the scanner could not see (line of sight) ------------------------------
     sight_step: float = 0.2
@@ -161,6 +199,8 @@ class OneClickParams:
     def __post_init__(self) -> None:
         if self.mode not in ("grow", "dbscan"):
             raise InputError(f"mode must be 'grow' or 'dbscan', got {self.mode!r}")
+        if self.traffic_side not in ("right", "left", "none"):
+            raise InputError(f"traffic_side must be 'right', 'left' or 'none', got {self.traffic_side!r}")
         for name in ("criterion", "outline_criterion"):
             value = getattr(self, name)
             if not value or any(c not in ("closeness", "variance", "area") for c in value.split("+")):
