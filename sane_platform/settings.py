@@ -205,10 +205,16 @@ SANE_API_RATES = {
     "oneclick": os.environ.get("SANE_RATE_ONECLICK", "120/min"),  # one-click, re-fit and height, together
     "track": os.environ.get("SANE_RATE_TRACK", "60/min"),
     "sync": os.environ.get("SANE_RATE_SYNC", "360/min"),
+    "carry": os.environ.get("SANE_RATE_CARRY", "20/min"),  # carry to the end, interpolation, track size
 }
 # Boxes to carry and obstacles in one track request: more than any real frame holds.
 SANE_TRACK_MAX_BOXES = int(os.environ.get("SANE_TRACK_MAX_BOXES", "200"))
 SANE_TRACK_MAX_OBSTACLES = int(os.environ.get("SANE_TRACK_MAX_OBSTACLES", "200"))
+# Carry to the end / interpolation: box-frames per request (refused beyond, before any work), and the
+# seconds after which a carry stops where it is (reason "limit"); frames a track-size request reads.
+SANE_CARRY_MAX_STEPS = int(os.environ.get("SANE_CARRY_MAX_STEPS", "1000"))
+SANE_CARRY_MAX_SECONDS = float(os.environ.get("SANE_CARRY_MAX_SECONDS", "4"))
+SANE_TRACK_SIZE_MAX_BOXES = int(os.environ.get("SANE_TRACK_SIZE_MAX_BOXES", "100"))
 
 # --- REST API ---------------------------------------------------------------------------------
 REST_FRAMEWORK = {
@@ -257,9 +263,14 @@ if PRODUCTION:
     SECURE_CONTENT_TYPE_NOSNIFF = True
     SECURE_REFERRER_POLICY = "same-origin"
 
+# One console handler, on the root logger. Django's own "django" logger would print to its console
+# handler and then again through the root's (every line twice): it gets no handler of its own here and
+# passes its records up. "django.server" (runserver's request lines) keeps Django's handler and does
+# not propagate, so it too is printed once.
 LOGGING = {
     "version": 1,
     "disable_existing_loggers": False,
     "handlers": {"console": {"class": "logging.StreamHandler"}},
     "root": {"handlers": ["console"], "level": os.environ.get("LOG_LEVEL", "INFO")},
+    "loggers": {"django": {"handlers": [], "level": os.environ.get("LOG_LEVEL", "INFO"), "propagate": True}},
 }

@@ -192,9 +192,10 @@ class Client:
 
 
 def idle_oneclick_probe(server: str, plan: dict, rounds: int = 6) -> dict:
-    """Before the load, on the fresh server (each web process warmed up by a few GETs first): one-click
-    each frame ``rounds`` times, so every web process meets each frame first (its context is loaded
-    from storage) and then again (in memory).
+    """Before the load, on the fresh server (each web process warmed up by a few GETs first): open
+    each frame as the tool does (its points, 0.3 s, then a one-click), ``rounds`` times over, so
+    every web process meets each frame first and then again. ``first``: the click's process had
+    not loaded the frame's context (neither for an earlier click nor ahead, ``prefetch``).
     Returns the server time of both kinds, as ``Stats.oneclick_first_and_later``."""
     stats = Stats()
     a = plan["assignments"][0]
@@ -202,8 +203,10 @@ def idle_oneclick_probe(server: str, plan: dict, rounds: int = 6) -> dict:
     for _ in range(2 * rounds):  # every web process opens its database connection first
         client.call("warm-up", "GET", "")
     for _ in range(rounds):
-        for frame, clicks in sorted(plan["clicks"].items()):
-            if clicks:
+        for frame, clicks in sorted(plan["clicks"].items(), key=lambda kv: int(kv[0])):
+            if clicks:  # as the tool does: the frame's points, a look, then the click
+                client.call("points", "GET", f"frames/{frame}/points", raw=True)
+                time.sleep(0.3)
                 client.call("oneclick", "POST", f"frames/{frame}/oneclick/", {"click": clicks[0]["click"]})
     return stats.oneclick_first_and_later()
 
@@ -215,7 +218,7 @@ def track_flood(server: str, plan: dict, env: dict) -> dict:
     out = {}
     for name, extra in (("boxes", ["--boxes", "2000"]), ("obstacles", ["--boxes", "2", "--obstacles", "2000"])):
         line = run([PY, "scripts/track_flood.py", "--server", server, "--assignment", str(a["id"]),
-                    "--capability", a["capability"], "--requests", "3", *extra], env, f"track flood ({name})")
+                    f"--capability={a['capability']}", "--requests", "3", *extra], env, f"track flood ({name})")
         got = json.loads(line.strip().splitlines()[-1])
         out[name] = {"statuses": [t["status"] for t in got["track"]], "max_s": max(t["s"] or 0 for t in got["track"]),
                      "healthz": got["healthz"]}

@@ -42,6 +42,12 @@ class BoxGeometry(models.Model):
     def as_array(self) -> np.ndarray:
         return np.array([getattr(self, f) for f in self.GEOMETRY_FIELDS], dtype=np.float64)
 
+    def __str__(self) -> str:
+        name = getattr(self, "class_name", "") or self._meta.verbose_name
+        track = getattr(self, "track_id", None)
+        track = f" {track}" if track is not None and track >= 0 else ""
+        return f"{name}{track} at ({self.x:.1f}, {self.y:.1f}) — {self._meta.verbose_name} {self.pk}"
+
     @classmethod
     def geometry_kwargs(cls, box) -> dict:
         values = [float(v) for v in np.asarray(box, dtype=np.float64).reshape(7)]
@@ -202,6 +208,8 @@ class ReferenceBox(BoxGeometry):
     attrs = models.JSONField(default=dict, blank=True)
 
     class Meta:
+        verbose_name = "reference box"
+        verbose_name_plural = "reference boxes"
         ordering = ["frame", "id"]
 
 
@@ -298,6 +306,10 @@ class Assignment(models.Model):
     class Meta:
         ordering = ["task", "created_at"]
 
+    def __str__(self) -> str:
+        who = self.annotator or self.user or "nobody yet"
+        return f"assignment {self.pk} of {who} ({self.get_status_display()})"
+
 
 class Box(BoxGeometry):
     """An assignment's box on a frame; every save bumps ``version`` (stale writes are refused)."""
@@ -318,10 +330,15 @@ class Box(BoxGeometry):
     locked = models.BooleanField(default=False)
     version = models.PositiveIntegerField(default=1)
     deleted = models.BooleanField(default=False)
+    interpolated = models.BooleanField(
+        default=False, help_text="filled between two keyframes by the tool, not yet touched or confirmed by the "
+                                 "annotator (any later edit clears it)")
     created_at = models.DateTimeField(auto_now_add=True)
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
+        verbose_name = "box"
+        verbose_name_plural = "boxes"
         ordering = ["assignment", "frame", "track_id"]
         constraints = [
             models.UniqueConstraint(fields=["assignment", "frame", "track_id"], condition=models.Q(deleted=False),
@@ -378,8 +395,13 @@ class QAReport(models.Model):
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
+        verbose_name = "QA report"
+        verbose_name_plural = "QA reports"
         ordering = ["task", "-created_at"]
         constraints = [models.UniqueConstraint(fields=["task", "key"], name="qa_report_once")]
+
+    def __str__(self) -> str:
+        return f"QA report {self.pk} of {self.task}"
 
 
 class ConsensusBox(BoxGeometry):
@@ -399,4 +421,6 @@ class ConsensusBox(BoxGeometry):
     accepted = models.BooleanField(default=False)
 
     class Meta:
+        verbose_name = "consensus box"
+        verbose_name_plural = "consensus boxes"
         ordering = ["report", "frame", "cluster"]

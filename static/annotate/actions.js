@@ -37,6 +37,7 @@ export const ACTIONS = {
   escape: (app) => {
     if (app.mode !== "select") app.setMode("select");
     else if (app.proposals.highlighted) app.proposals.clearHighlight();
+    else if (app.joinTrack) { app.joinTrack = null; app.refresh(); toast("A one-click makes a new track again."); }
     else app.select(null);
   },
   focus: onSelected((app, sel) => app.viewer.focus(sel.box)),
@@ -75,7 +76,14 @@ export const ACTIONS = {
   // Frames
   nextFrame: (app) => app.frames.next(),
   prevFrame: (app) => app.frames.prev(),
+  carryToEnd: (app) => app.frames.carryToEnd(1),
+  carryToStart: (app) => app.frames.carryToEnd(-1),
   retrack: (app) => app.frames.retrack(),
+  // Track
+  sizeToTrack: (app) => app.tracks.sizeToTrack(),
+  bestSize: (app) => app.tracks.bestSize(),
+  interpolate: (app) => app.tracks.interpolate(),
+  confirmInterpolated: (app) => app.tracks.confirm(),
   // History
   undo: (app) => app.undo(),
   redo: (app) => app.redo(),
@@ -93,7 +101,8 @@ const tabled = new Set(HOTKEYS.map((h) => h.action));
 const missing = [...tabled].filter((a) => !(a in ACTIONS)), unkeyed = Object.keys(ACTIONS).filter((a) => !tabled.has(a));
 if (missing.length || unkeyed.length) throw new Error(`hotkeys.js and actions.js disagree: no handler for [${missing}], no keys for [${unkeyed}]`);
 
-const FEATURE_TEXT = { oneclick: "One-click (and re-fit, height)", proposals: "Proposals" };
+const FEATURE_TEXT = { oneclick: "One-click (and re-fit, height)", proposals: "Proposals", motion: "Interpolation (the motion model)",
+                       guided: "The track's size from its best-seen frames (guided tracking)" };
 
 export function runAction(app, action, arg) {
   const handler = ACTIONS[action];
@@ -107,7 +116,8 @@ export function runAction(app, action, arg) {
 const BUTTONS = {
   "btn-prev": "prevFrame", "btn-next": "nextFrame", "btn-undo": "undo", "btn-redo": "redo", "btn-settings": "settings",
   "btn-help": "help", "btn-submit": "submit", "btn-refit": "refit", "btn-height": "height", "btn-lock": "lock",
-  "btn-delete": "delete", "btn-accept-all": "acceptAllProposals",
+  "btn-delete": "delete", "btn-accept-all": "acceptAllProposals", "btn-carry-start": "carryToStart", "btn-carry-end": "carryToEnd",
+  "btn-size-track": "sizeToTrack", "btn-best-size": "bestSize", "btn-interpolate": "interpolate", "btn-confirm": "confirmInterpolated",
 };
 
 export function bindToolbar(app) {

@@ -1,6 +1,7 @@
 // The annotation tool: the boxes, the selection and the mode, and the one path every change of a
 // box takes. Each idea around it lives in its own module and reaches the tool through `app`:
-//   frames.js     frame loading, navigation and carrying boxes forward (tracking)
+//   frames.js     frame loading, navigation and carrying boxes (tracking: →, ←, T, to the end)
+//   tracks.js     whole-track edits: keyframe interpolation, one size per track
 //   tools.js      one-click, drawing, re-fit and height estimation (the engine on the server)
 //   proposals.js  the grey proposal boxes and accepting them
 //   actions.js    what each action of the hotkey table (hotkeys.js) does, and the keys
@@ -33,6 +34,7 @@ import { BoxStore, History, newUid, sameState, stateOf } from "./store.js";
 import { SubmitFlow } from "./submit.js";
 import { SyncQueue } from "./sync.js";
 import { BoxTools } from "./tools.js";
+import { TrackTools } from "./tracks.js";
 import { $, bindOverlays, openHelp, toast } from "./ui.js";
 import { Viewer } from "./viewer.js";
 
@@ -44,6 +46,7 @@ export class App {
     this.history = new History(500, `sane:history:v1:${cfg.assignment}`); // kept across reloads
     this.mode = "select";
     this.selectedUid = null;
+    this.joinTrack = null; // {track_id, class_name}: the object selected on another frame; a one-click here joins its track
     this.previews = new Map(); // uid -> box while dragging
     this.readOnly = false;
     this.lastClass = null;
@@ -53,6 +56,7 @@ export class App {
                      oneclick_server_ms: [] };
     this.frames = new Frames(this);
     this.tools = new BoxTools(this);
+    this.tracks = new TrackTools(this);
     this.proposals = new Proposals(this);
     this.keys = new Keys(this);
     this.sidebar = new Sidebar(this);
@@ -209,6 +213,7 @@ export class App {
     }
     const before = stateOf(cur);
     const after = { ...before, ...changes };
+    if (!("interpolated" in changes)) after.interpolated = false; // the worker touched it: no longer interpolated
     if (after.box) after.box = after.box.slice();
     after.box[6] = wrapYaw(after.box[6]);
     if (sameState(before, after)) return false;
@@ -232,6 +237,7 @@ export class App {
 
   select(uid) {
     this.selectedUid = uid;
+    if (uid) this.joinTrack = null;
     this.refresh();
   }
 
@@ -245,7 +251,7 @@ export class App {
     this.viewer.highlight(inside);
     this.sidebar.render(boxes, sel, inside.length);
     this.proposals.render();
-    $("hint-line").textContent = hintLine(this.mode, !!sel, this.features);
+    $("hint-line").textContent = hintLine(this.mode, !!sel, this.features, this.joinLabel());
     $("btn-undo").disabled = !this.history.canUndo();
     $("btn-redo").disabled = !this.history.canRedo();
   }
@@ -256,8 +262,10 @@ export class App {
     for (const b of document.querySelectorAll("[data-mode]")) b.classList.toggle("active", b.dataset.mode === mode);
     $("view-bev").style.cursor = mode === "draw" ? "crosshair" : mode === "oneclick" ? "cell" : "";
     $("view-main").style.cursor = mode === "oneclick" ? "cell" : "";
-    $("hint-line").textContent = hintLine(mode, !!this.selected(), this.features);
+    $("hint-line").textContent = hintLine(mode, !!this.selected(), this.features, this.joinLabel());
   }
+
+  joinLabel() { return this.joinTrack ? `${this.joinTrack.class_name} #${this.joinTrack.track_id}` : null; }
 
   // --- undo / redo ---------------------------------------------------------------------------
 

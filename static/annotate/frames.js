@@ -1,5 +1,7 @@
-// Frames: loading a frame's points (decoded, indexed, the next one prefetched), moving between frames,
-// the frame chips, and carrying boxes to the next frame with the tracker (or T: here again).
+// Frames: loading a frame's points (decoded, indexed, the next and previous ones prefetched), moving
+// between frames, the frame chips, and carrying boxes with the tracker: → to the next frame, ← to the
+// previous one (the boxes missing there), T here again, Shift+→ / Shift+← to the end / start of the
+// task (each track until it stops, and the tool says where and why).
 
 import { NetworkError } from "../common/api.js";
 import { PointIndex } from "../common/geometry.js";
@@ -54,15 +56,18 @@ export class Frames {
       const old = app.store.get(app.selectedUid);
       const same = old && app.store.byTrack(index, old.track_id);
       app.selectedUid = same ? same.uid : null;
-    }
+      // the object has no box here yet: a one-click now joins its track (and takes its size)
+      app.joinTrack = !same && old && !old.deleted ? { track_id: old.track_id, class_name: old.class_name } : null;
+    } else if (app.joinTrack && app.store.byTrack(index, app.joinTrack.track_id)) app.joinTrack = null;
     this.visited.add(index);
     app.sync.addEvent("frame_view", { frame: index, data: { points: data.decoded.count, bytes: data.bytes } });
     app.refresh();
     this.updateUi();
     app.proposals.load(index);
     for (const k of [...this.cache.keys()]) if (Math.abs(k - index) > 2) this.cache.delete(k);
-    const next = index + 1;
-    if (next <= this.info.frame_end && !this.cache.has(next)) this.load(next).catch(() => {});
+    for (const near of [index + 1, index - 1]) {
+      if (near >= this.info.frame_start && near <= this.info.frame_end && !this.cache.has(near)) this.load(near).catch(() => {});
+    }
     return true;
   }
 
@@ -87,9 +92,18 @@ export class Frames {
     await this.show(to);
   }
 
+  // ←: the mirror of →: the boxes missing on the previous frame are carried back there first.
   async prev() {
-    if (this.app.frame <= this.info.frame_start) { toast("This is the first frame."); return; }
-    await this.show(this.app.frame - 1);
+    const app = this.app;
+    if (app.frame <= this.info.frame_start) { toast("This is the first frame."); return; }
+    const from = app.frame, to = from - 1;
+    if (app.writable()) {
+      const here = app.store.live(from), there = app.store.live(to);
+      const have = new Set(there.map((b) => b.track_id));
+      const carry = here.filter((b) => !have.has(b.track_id));
+      if (carry.length) await this.carry(from, carry, there.map((b) => b.box), new Map(), `carry ${carry.length} box(es) back to frame ${to}`, "backward");
+    }
+    await this.show(to);
   }
 
   // T: carry the previous frame's boxes here again; locked boxes here stay and block.
@@ -107,21 +121,23 @@ export class Frames {
     await this.carry(from, carry, obstacles, hereByTrack, `carry ${carry.length} box(es) again`);
   }
 
-  // Track `boxes` from frame `from` to the next one (the server's tracker, one the configuration
-  // allows); a box of `replace` (track id -> box there) is moved, any other track gets a new box.
-  // One undo step, one "carry" action.
-  async carry(from, boxes, obstacles, replace, label) {
+  method() { return this.app.trackers.includes(this.app.settings.tracker) ? this.app.settings.tracker : "copy"; }
+
+  // Track `boxes` from frame `from` to the next one (direction "backward": the previous one) with
+  // the server's tracker (one the configuration allows); a box of `replace` (track id -> box there)
+  // is moved, any other track gets a new box. One undo step, one "carry" action.
+  async carry(from, boxes, obstacles, replace, label, direction = "forward") {
     const app = this.app;
-    const method = app.trackers.includes(app.settings.tracker) ? app.settings.tracker : "copy";
+    const method = this.method();
     busy(`Carrying ${boxes.length} box(es) (${method})…`);
     let res;
     try {
       res = await app.api.post(`frames/${from}/track/`, {
-        method, boxes: boxes.map((b) => ({ track_id: b.track_id, box: b.box })), obstacles,
+        method, direction, boxes: boxes.map((b) => ({ track_id: b.track_id, box: b.box })), obstacles,
       });
     } catch (err) {
       busy(null);
-      toast(err instanceof NetworkError ? "Offline: boxes were not carried. Press T on the next frame to try again."
+      toast(err instanceof NetworkError ? `Offline: boxes were not carried.${direction === "forward" ? " Press T on the next frame to try again." : ""}`
         : `Boxes were not carried: ${err.message}`, "error");
       return;
     }
@@ -135,12 +151,86 @@ export class Frames {
         if (!sameState(old, after)) changes.push({ uid: old.uid, before: stateOf(old), after });
       } else {
         changes.push({ uid: newUid(), before: null, after: { frame: res.to_frame, track_id: tb.track_id, class_name: src.class_name,
-                                                              source: "tracked", locked: false, deleted: false, box: tb.box } });
+                                                              source: "tracked", locked: false, deleted: false, interpolated: false, box: tb.box } });
       }
     }
     app.writeAll(label, changes);
-    if (changes.length) app.action("carry", changes.length === 1 ? changes[0].uid : null, { method, boxes: changes.length });
+    if (changes.length) app.action("carry", changes.length === 1 ? changes[0].uid : null, { method, boxes: changes.length, direction });
     app.refresh();
+  }
+
+  // Shift+→ (step 1) / Shift+← (step -1): every box of this frame carried frame by frame to the last
+  // (first) frame of the task, each track until it stops (the object left, the fit became unsure,
+  // or a box of the track is there already: that one is kept). The boxes are created through the
+  // sync queue as one undo step; the sidebar's "Last carry" says where and why each track stopped.
+  async carryToEnd(step) {
+    const app = this.app;
+    if (!app.writable()) return;
+    const direction = step > 0 ? "forward" : "backward";
+    const last = step > 0 ? this.info.frame_end : this.info.frame_start;
+    if (app.frame === last) { toast(`This is the ${step > 0 ? "last" : "first"} frame: nothing to carry to.`); return; }
+    const boxes = app.store.live(app.frame);
+    if (!boxes.length) { toast("No boxes on this frame to carry."); return; }
+    const limits = app.info.limits || {};
+    const frames = Math.abs(last - app.frame);
+    if (limits.track_max_boxes && boxes.length > limits.track_max_boxes) { toast(`At most ${limits.track_max_boxes} boxes can be carried at once.`, "error"); return; }
+    const maxFrames = limits.carry_max_steps ? Math.max(1, Math.floor(limits.carry_max_steps / boxes.length)) : frames;
+    const method = this.method(), from = app.frame;
+    busy(`Carrying ${boxes.length} box(es) to the ${step > 0 ? "end" : "start"} of the task (${method})…`);
+    let res;
+    try {
+      await app.sync.flush(); // the server keeps the carry off the boxes it has, and stops at a track's own
+      res = await app.api.post(`frames/${from}/carry/`, { method, direction, max_frames: Math.min(frames, maxFrames),
+                                                          boxes: boxes.map((b) => ({ track_id: b.track_id, box: b.box })) });
+    } catch (err) {
+      busy(null);
+      toast(err instanceof NetworkError ? "Offline: boxes were not carried." : `Boxes were not carried: ${err.message}`, "error");
+      return;
+    }
+    busy(null);
+    const byTrack = new Map(boxes.map((b) => [b.track_id, b]));
+    const changes = [];
+    for (const f of res.frames) {
+      for (const tb of f.boxes) {
+        if (app.store.byTrack(f.frame, tb.track_id)) continue; // made meanwhile: the worker's box stays
+        changes.push({ uid: newUid(), before: null, after: { frame: f.frame, track_id: tb.track_id, class_name: byTrack.get(tb.track_id).class_name,
+                                                              source: "tracked", locked: false, deleted: false, interpolated: false, box: tb.box } });
+      }
+    }
+    const label = `carry ${boxes.length} box(es) to the ${step > 0 ? "end" : "start"}`;
+    app.writeAll(label, changes);
+    if (changes.length) app.action("carry", null, { method, boxes: changes.length, direction, op: "to_end" });
+    const short = step > 0 && from + maxFrames < last ? ` (at most ${maxFrames} frames at once: press again on frame ${from + maxFrames})`
+      : step < 0 && from - maxFrames > last ? ` (at most ${maxFrames} frames at once: press again on frame ${from - maxFrames})` : "";
+    this.report(res, byTrack, short);
+    toast(`${changes.length} box(es) created on ${res.frames.length} frame(s)${short}. See "Last carry" for where each track stopped.`, "", 6000);
+    app.refresh();
+  }
+
+  // The sidebar's "Last carry": each track, the frames it reached, where it stopped and why.
+  report(res, byTrack, note) {
+    const list = $("carry-report");
+    list.textContent = "";
+    this.lastReport = res.tracks.map((t) => ({ ...t }));
+    for (const t of res.tracks) {
+      const b = byTrack.get(t.track_id);
+      const li = document.createElement("li");
+      li.dataset.track = t.track_id;
+      li.dataset.reason = t.reason;
+      const name = document.createElement("b");
+      name.textContent = `${b ? b.class_name : "Box"} #${t.track_id}`;
+      const first = res.from_frame + (res.direction === "forward" ? 1 : -1);
+      const span = !t.carried ? "not carried" : t.carried === 1 ? `frame ${first}` : `frames ${first}–${t.last_frame}`;
+      li.append(name, `: ${span} · ${t.message}`);
+      if (t.stopped_at !== null) {
+        li.classList.add("stopped");
+        li.title = `Go to frame ${t.stopped_at}`;
+        li.onclick = () => this.goto(Math.max(this.info.frame_start, Math.min(this.info.frame_end, t.last_frame ?? t.stopped_at)));
+      }
+      list.appendChild(li);
+    }
+    $("carry-note").textContent = `${res.direction === "forward" ? "→" : "←"} from frame ${res.from_frame} (${res.method})${note}`;
+    $("carry-panel").hidden = false;
   }
 
   unvisited() {

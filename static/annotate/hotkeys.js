@@ -25,8 +25,14 @@ export const HOTKEYS = [
   { group: "Edit", keys: ["I"], action: "editTrack", text: "Edit the track id" },
   { group: "Edit", keys: ["L"], action: "lock", text: "Lock / unlock (a locked box is final: nothing moves it)" },
   { group: "Edit", keys: ["Delete", "X"], action: "delete", text: "Delete the box" },
+  { group: "Track", keys: ["U"], action: "sizeToTrack", text: "Give this box's size to every box of its track (one size per object)" },
+  { group: "Track", keys: ["Shift+U"], action: "bestSize", feature: "guided", text: "The track's size from its best-seen frames (most points, nearest), for all its boxes" },
+  { group: "Track", keys: ["K"], action: "interpolate", feature: "motion", text: "Interpolate: fill the frames between this keyframe and the track's next / previous keyframe" },
+  { group: "Track", keys: ["Shift+K"], action: "confirmInterpolated", feature: "motion", text: "Confirm the track's interpolated (dashed) boxes" },
   { group: "Frames", keys: ["→", "N"], action: "nextFrame", text: "Next frame: every box is carried forward (by the tracker chosen in the settings)" },
-  { group: "Frames", keys: ["←"], action: "prevFrame", text: "Previous frame" },
+  { group: "Frames", keys: ["←"], action: "prevFrame", text: "Previous frame: the boxes missing there are carried backward" },
+  { group: "Frames", keys: ["Shift+→"], action: "carryToEnd", text: "Carry this frame's boxes to the end of the task (each until it stops; the sidebar says where and why)" },
+  { group: "Frames", keys: ["Shift+←"], action: "carryToStart", text: "Carry this frame's boxes back to the start of the task" },
   { group: "Frames", keys: ["T"], action: "retrack", text: "Carry the previous frame's boxes here again (locked boxes stay)" },
   { group: "History", keys: ["Ctrl+Z"], action: "undo", text: "Undo" },
   { group: "History", keys: ["Ctrl+Shift+Z", "Ctrl+Y"], action: "redo", text: "Redo" },
@@ -65,8 +71,8 @@ export function actionFor(ev) {
   if (k === "Escape") return ["escape"];
   if (k === "Enter") return ["acceptProposal"];
   if (k === "Tab") return ["selectNext", ev.shiftKey ? -1 : 1];
-  if (k === "ArrowRight") return ["nextFrame"];
-  if (k === "ArrowLeft") return ["prevFrame"];
+  if (k === "ArrowRight") return [ev.shiftKey ? "carryToEnd" : "nextFrame"];
+  if (k === "ArrowLeft") return [ev.shiftKey ? "carryToStart" : "prevFrame"];
   if (k === "Delete" || k === "Backspace") return ["delete"];
   if (k === "+" || k === "=") return ["pointSize", 1];
   if (k === "-" || k === "_") return ["pointSize", -1];
@@ -83,6 +89,8 @@ export function actionFor(ev) {
   if (lower === "q") return ["rotate", 1];
   if (lower === "e") return ["rotate", -1];
   if (lower === "p") return shift ? ["acceptAllProposals"] : ["toggleProposals"];
+  if (lower === "u") return [shift ? "bestSize" : "sizeToTrack"];
+  if (lower === "k") return [shift ? "confirmInterpolated" : "interpolate"];
   const simple = { c: "modeOneClick", b: "modeDraw", v: "modeSelect", z: "focus", g: "refit", h: "height",
                    i: "editTrack", l: "lock", x: "delete", n: "nextFrame", t: "retrack", m: "colorMode", o: "settings" };
   if (lower in simple) return [simple[lower]];
@@ -90,11 +98,13 @@ export function actionFor(ev) {
 }
 
 // A short line of the keys that matter right now, always on screen (only enabled actions).
-export function hintLine(mode, hasSelection, features) {
+// join: the track a one-click joins now ("Car #3"), or null.
+export function hintLine(mode, hasSelection, features, join = null) {
   const oneclick = features.has("oneclick");
-  const base = mode === "oneclick" ? "Click an object's points → box · Esc leave"
+  const base = mode === "oneclick" ? `Click an object's points → box${join ? ` (joins ${join})` : ""} · Esc leave`
     : mode === "draw" ? "Drag a rectangle in the bird's-eye view · Esc leave"
-      : `${oneclick ? "C one-click · " : ""}B draw · click a box to select`;
-  const edit = hasSelection ? ` · W/A/S/D move · Q/E rotate · Shift+W/A/S/D size${oneclick ? " · G re-fit" : ""} · L lock · Del delete` : "";
-  return `${base}${edit} · → next frame · Ctrl+Z undo · ? all keys`;
+      : `${oneclick ? `C one-click${join ? ` (joins ${join})` : ""} · ` : ""}B draw · click a box to select`;
+  const edit = hasSelection ? ` · W/A/S/D move · Q/E rotate · Shift+W/A/S/D size${oneclick ? " · G re-fit" : ""} · L lock · Del delete`
+    + ` · U size to track${features.has("motion") ? " · K interpolate" : ""}` : "";
+  return `${base}${edit} · →/← next/previous frame · Shift+→/← carry to the end/start · Ctrl+Z undo · ? all keys`;
 }

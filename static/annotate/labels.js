@@ -23,7 +23,8 @@ export class BoxLabels {
         this.layer.appendChild(el);
         this.els.set(b.uid, el);
       }
-      el.textContent = `${b.class_name} #${b.track_id}${b.locked ? " · locked" : ""}`;
+      el.textContent = `${b.class_name} #${b.track_id}${b.locked ? " · locked" : ""}${b.interpolated ? " · interpolated" : ""}`;
+      el.classList.toggle("interpolated", !!b.interpolated);
       el.style.borderColor = cssColor(b.class_name);
       el.classList.toggle("selected", b.uid === selectedUid);
       el.dataset.box = JSON.stringify(b.box);

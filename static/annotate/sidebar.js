@@ -60,7 +60,8 @@ export class Sidebar {
       name.textContent = `${b.class_name} #${b.track_id}`;
       const meta = document.createElement("span");
       meta.className = "meta";
-      meta.textContent = `${b.locked ? "locked · " : ""}${b.source.replace("_", "-")}`;
+      meta.textContent = `${b.locked ? "locked · " : ""}${b.interpolated ? "interpolated · " : ""}${b.source.replace("_", "-")}`;
+      li.classList.toggle("interpolated", !!b.interpolated);
       li.append(sw, name, meta);
       li.onclick = () => app.select(b.uid);
       li.ondblclick = () => app.viewer.focus(b.box);
@@ -84,8 +85,23 @@ export class Sidebar {
     pts.className = "pts";
     pts.textContent = `${insideCount} points inside (pink)`;
     dims.appendChild(pts);
+    this.renderTrack(sel);
     $("btn-lock").textContent = sel.locked ? "Unlock " : "Lock ";
     $("btn-lock").appendChild(Object.assign(document.createElement("kbd"), { textContent: "L" }));
     for (const id of ["btn-refit", "btn-height", "btn-delete", "sel-class", "sel-track"]) $(id).disabled = sel.locked || this.app.readOnly;
+    for (const id of ["btn-size-track", "btn-best-size", "btn-interpolate", "btn-confirm"]) $(id).disabled = this.app.readOnly;
+  }
+
+  // The selected box's track: its frames, and which of them are interpolated (dashed, to be checked).
+  renderTrack(sel) {
+    const boxes = this.app.tracks.trackBoxes(sel.track_id);
+    const interp = boxes.filter((b) => b.interpolated).map((b) => b.frame);
+    const el = $("sel-track-info");
+    el.textContent = `Track #${sel.track_id}: ${boxes.length} frame(s)`
+      + (boxes.length ? ` (${boxes[0].frame}–${boxes[boxes.length - 1].frame})` : "");
+    const line = $("sel-interpolated");
+    line.hidden = !interp.length;
+    line.textContent = interp.length ? `Interpolated on frame(s) ${interp.join(", ")}${sel.interpolated ? " (this one too)" : ""}: `
+      + "check them, then Shift+K confirms" : "";
   }
 }

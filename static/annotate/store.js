@@ -3,11 +3,14 @@
 // Every edit is a list of {uid, before, after} box states; undo writes the "before" states back
 // through the same path as any edit (so they are saved and versioned like everything else).
 
-export const STATE_KEYS = ["frame", "track_id", "class_name", "source", "locked", "deleted", "box"];
+export const STATE_KEYS = ["frame", "track_id", "class_name", "source", "locked", "deleted", "interpolated", "box"];
+
+// interpolated: filled between two keyframes (tracks.js) and not yet touched or confirmed.
+const BOOLEAN_KEYS = new Set(["locked", "deleted", "interpolated"]);
 
 export function stateOf(b) {
   return { frame: b.frame, track_id: b.track_id, class_name: b.class_name, source: b.source,
-           locked: !!b.locked, deleted: !!b.deleted, box: b.box.slice() };
+           locked: !!b.locked, deleted: !!b.deleted, interpolated: !!b.interpolated, box: b.box.slice() };
 }
 
 export function sameState(a, b) {
@@ -15,7 +18,7 @@ export function sameState(a, b) {
   for (const k of STATE_KEYS) {
     if (k === "box") {
       for (let i = 0; i < 7; i++) if (Math.abs(a.box[i] - b.box[i]) > 1e-7) return false;
-    } else if (a[k] !== b[k]) return false;
+    } else if (BOOLEAN_KEYS.has(k) ? !!a[k] !== !!b[k] : a[k] !== b[k]) return false; // a state kept before "interpolated" lacks it
   }
   return true;
 }

@@ -19,7 +19,9 @@ export class SubmitFlow {
     const app = this.app, frames = app.info.frames.length;
     const missing = app.frames.unvisited();
     const n = app.store.allLive().length;
-    $("submit-summary").textContent = `${n} box(es) on ${frames} frame(s). Frames visited: ${frames - missing.length} of ${frames}.`;
+    const interp = app.store.allLive().filter((b) => b.interpolated).length;
+    $("submit-summary").textContent = `${n} box(es) on ${frames} frame(s). Frames visited: ${frames - missing.length} of ${frames}.`
+      + (interp ? ` ${interp} interpolated box(es) are not checked yet (dashed): check them, or confirm them with Shift+K.` : "");
     const problem = $("submit-problem");
     problem.hidden = !missing.length;
     problem.textContent = missing.length ? `Visit frame(s) ${missing.join(", ")} first (click them in the sidebar).` : "";

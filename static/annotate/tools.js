@@ -39,10 +39,11 @@ export class BoxTools {
     const hit = app.frameBoxes().find((b) => contains(b.box, p[0], p[1], p[2], 0.05));
     if (hit) { app.select(hit.uid); toast(`Already boxed: ${hit.class_name} #${hit.track_id}.`); return; }
     const frame = app.frame, t0 = performance.now();
+    const join = this.trackToJoin(p);
     busy("One-click…");
     let res;
     try {
-      res = await app.api.post(`frames/${frame}/oneclick/`, { click: p });
+      res = await app.api.post(`frames/${frame}/oneclick/`, join ? { click: p, track_id: join.track_id } : { click: p });
     } catch (err) {
       busy(null);
       toast(err instanceof NetworkError ? "One-click needs the server (offline). Draw the box with B instead." : err.message, "error");
@@ -54,13 +55,30 @@ export class BoxTools {
     if (timing && timing.responseStart) metrics.oneclick_wait_ms.push(timing.responseStart - timing.requestStart);
     performance.clearResourceTimings();
     if (!res.ok) { app.action("click", null, { found: false }); toast(`One-click: ${res.reason}.`); return; }
-    const cls = res.class_name && app.ontology.includes(res.class_name) ? res.class_name : app.lastClass;
-    const uid = app.create({ frame, track_id: app.store.nextTrackId(), class_name: cls, source: "one_click", locked: false,
-                             deleted: false, box: res.box }, "one-click");
+    const cls = join ? join.class_name : res.class_name && app.ontology.includes(res.class_name) ? res.class_name : app.lastClass;
+    const free = join && !app.store.byTrack(frame, join.track_id); // still free (nothing made meanwhile)
+    const uid = app.create({ frame, track_id: free ? join.track_id : app.store.nextTrackId(), class_name: cls, source: "one_click",
+                             locked: false, deleted: false, interpolated: false, box: res.box }, "one-click");
     if (uid) app.action("click", uid);
+    if (uid && free) {
+      app.joinTrack = null;
+      toast(`Joined track #${join.track_id}${res.track_size ? ` with its size ${res.track_size.map((v) => v.toFixed(2)).join(" × ")} m` : ""}.`);
+    }
     await app.viewer.nextRender();
     metrics.oneclick_ms.push(performance.now() - t0);
     metrics.oneclick_server_ms.push(res.ms);
+  }
+
+  // The track a one-click at point p joins: the one the worker selected on another frame (app.joinTrack),
+  // else a track with a box around p on the frame before or after and none on this frame; or null.
+  trackToJoin(p) {
+    const app = this.app;
+    if (app.joinTrack && !app.store.byTrack(app.frame, app.joinTrack.track_id)) return app.joinTrack;
+    for (const f of [app.frame - 1, app.frame + 1]) {
+      const near = app.store.live(f).find((b) => !app.store.byTrack(app.frame, b.track_id) && contains(b.box, p[0], p[1], b.box[2], 1.0));
+      if (near) return { track_id: near.track_id, class_name: near.class_name };
+    }
+    return null;
   }
 
   // G (kind "refit") and H (kind "height") on the selected box.

@@ -11,6 +11,8 @@ import { classColor, HIGHLIGHT, pointColors } from "./colors.js";
 import { BoxLabels } from "./labels.js";
 
 const SLAB_MARGIN = 0.4; // metres of points beside the box the side and front views keep
+// An interpolated box (filled between keyframes, not yet checked) is drawn with dashed edges.
+const DASHED_EDGES = (() => { const l = new THREE.LineSegments(UNIT_EDGES.clone()); l.computeLineDistances(); return l.geometry; })();
 
 export class Viewer {
   constructor(container, canvas, els) {
@@ -150,17 +152,19 @@ export class Viewer {
     if (!this.materials.has(key)) {
       const m = kind === "fill"
         ? new THREE.MeshBasicMaterial({ color, transparent: true, opacity, depthWrite: false, side: THREE.DoubleSide })
-        : new THREE.LineBasicMaterial({ color, transparent: opacity < 1, opacity });
+        : kind === "dash" ? new THREE.LineDashedMaterial({ color, transparent: opacity < 1, opacity, dashSize: 0.12, gapSize: 0.1 })
+          : new THREE.LineBasicMaterial({ color, transparent: opacity < 1, opacity });
       this.materials.set(key, m);
     }
     return this.materials.get(key);
   }
 
-  boxObject(b, { color, selected = false, locked = false, dim = false }) {
+  boxObject(b, { color, selected = false, locked = false, dim = false, interpolated = false }) {
     const g = new THREE.Group();
     const lineColor = selected ? 0xffffff : color;
     const opacity = dim ? 0.55 : locked ? 0.7 : 1;
-    g.add(new THREE.LineSegments(UNIT_EDGES, this.material("line", lineColor, opacity)));
+    g.add(interpolated ? new THREE.LineSegments(DASHED_EDGES, this.material("dash", lineColor, opacity))
+      : new THREE.LineSegments(UNIT_EDGES, this.material("line", lineColor, opacity)));
     g.add(new THREE.LineSegments(HEADING, this.material("line", lineColor, opacity)));
     const fill = new THREE.Mesh(UNIT_FILL, this.material("fill", color, selected ? 0.16 : locked ? 0.1 : 0.05));
     g.add(fill);
@@ -176,7 +180,9 @@ export class Viewer {
     this.selectedBox = null;
     for (const b of boxes) {
       const selected = b.uid === selectedUid;
-      const { group, fill } = this.boxObject(b.box, { color: classColor(b.class_name), selected, locked: b.locked });
+      const { group, fill } = this.boxObject(b.box, { color: classColor(b.class_name), selected, locked: b.locked,
+                                                      interpolated: !!b.interpolated });
+      group.userData.interpolated = !!b.interpolated;
       fill.userData.uid = b.uid;
       this.fills.push(fill);
       this.boxGroup.add(group);

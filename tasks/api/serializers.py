@@ -13,7 +13,15 @@ import uuid
 from drf_spectacular.utils import extend_schema_field
 from rest_framework import serializers
 
-from tasks.actions.annotation import EDITABLE, FEATURES, SETTING_RULES, TRACKERS
+from tasks.actions.annotation import (
+    CARRY_REASONS,
+    DIRECTIONS,
+    EDITABLE,
+    FEATURES,
+    INTERPOLATION_METHODS,
+    SETTING_RULES,
+    TRACKERS,
+)
 from tasks.api.errors import (
     StrictBooleanField,
     StrictCharField,
@@ -73,6 +81,7 @@ class BoxStateSerializer(serializers.Serializer):
     source = serializers.ChoiceField(choices=Box.Source.choices)
     locked = serializers.BooleanField()
     deleted = serializers.BooleanField()
+    interpolated = serializers.BooleanField(help_text="filled between two keyframes, not yet touched or confirmed")
     version = serializers.IntegerField(help_text="bumped by every accepted write")
     box = seven()
     created_at = serializers.DateTimeField(allow_null=True)
@@ -86,6 +95,7 @@ class BoxCreateSerializer(StrictFieldsMixin, serializers.Serializer):
     class_name = StrictCharField(max_length=50)
     source = serializers.ChoiceField(choices=Box.Source.choices, default=Box.Source.MANUAL)
     locked = StrictBooleanField(default=False)
+    interpolated = StrictBooleanField(default=False, help_text="filled between two keyframes (interpolate/)")
     box = seven()
     client_time = serializers.DateTimeField(required=False, allow_null=True)
 
@@ -96,6 +106,8 @@ class BoxUpdateSerializer(StrictFieldsMixin, serializers.Serializer):
     class_name = StrictCharField(required=False, max_length=50)
     locked = StrictBooleanField(required=False)
     deleted = StrictBooleanField(required=False, help_text="false restores a deleted box (undo)")
+    interpolated = StrictBooleanField(
+        required=False, help_text="false confirms an interpolated box; omitted, any change clears the mark")
     box = seven(required=False)
     client_time = serializers.DateTimeField(required=False, allow_null=True)
 
@@ -130,6 +142,13 @@ class SettingsSerializer(StrictFieldsMixin, serializers.Serializer):
         help_text="also show the proposals scoring below proposal_min_score (walls, bushes, far objects)")
 
 
+class LimitsSerializer(serializers.Serializer):
+    carry_max_steps = serializers.IntegerField(help_text="boxes x frames one carry/ may carry")
+    carry_max_seconds = serializers.FloatField(help_text="a carry stops reading frames after this")
+    track_size_max_boxes = serializers.IntegerField()
+    track_max_boxes = serializers.IntegerField(help_text="boxes one track/ or carry/ may carry")
+
+
 class AssignmentSerializer(serializers.Serializer):
     id = serializers.IntegerField()
     status = serializers.CharField()
@@ -146,6 +165,7 @@ class AssignmentSerializer(serializers.Serializer):
     features = serializers.ListField(child=serializers.ChoiceField(choices=FEATURES),
                                      help_text="what the configuration enables; the API refuses the rest with 403")
     trackers = serializers.ListField(child=MethodField(), help_text="trackers this assignment may use (copy always)")
+    limits = LimitsSerializer(help_text="the bounds of one long request (carry/, interpolate/, track-size/)")
     proposal_min_score = serializers.FloatField(
         help_text="the tool hides proposals scoring below this (their share of points a learned model calls an object)")
     settings = SettingsSerializer()
@@ -169,6 +189,8 @@ class OneClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
     click = serializers.ListField(child=StrictFloatField(), min_length=3, max_length=3,
                                   help_text="the clicked point [x, y, z]")
     params = BoundedDictField(required=False, help_text="OneClickParams overrides (unknown names refused)")
+    track_id = StrictIntegerField(required=False, allow_null=True,
+                                  help_text="the object's track, when it has one: the box gets the track's size")
 
 
 class OneClickResponseSerializer(serializers.Serializer):
@@ -180,6 +202,8 @@ class OneClickResponseSerializer(serializers.Serializer):
     context_cached = serializers.BooleanField(help_text="false when this click paid for the frame's context")
     ms = serializers.FloatField(help_text="server time of the call")
     diagnostics = serializers.DictField()
+    track_size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3, allow_null=True,
+                                       help_text="[l, w, h] of the named track given to the box, or null")
 
 
 class BoxGeometryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
@@ -196,17 +220,111 @@ class TrackBoxSerializer(StrictFieldsMixin, serializers.Serializer):
     box = seven()
 
 
+@extend_schema_field({"type": "string", "enum": list(DIRECTIONS), "description": "forward (default) or backward"})
+class DirectionField(serializers.ChoiceField):
+    def __init__(self, **kwargs):
+        super().__init__(choices=DIRECTIONS, **kwargs)
+
+
 class TrackRequestSerializer(StrictFieldsMixin, serializers.Serializer):
     method = MethodField(required=False, help_text="default: the annotator's setting")
-    boxes = TrackBoxSerializer(many=True, help_text="boxes of this frame to carry to the next one")
+    direction = DirectionField(required=False, help_text="forward: to the next frame (default); backward: to the "
+                                                         "previous one")
+    boxes = TrackBoxSerializer(many=True, help_text="boxes of this frame to carry to the next (previous) one")
     obstacles = serializers.ListField(child=seven(), required=False,
-                                      help_text="boxes already final in the next frame (locked or edited)")
+                                      help_text="boxes already final in the target frame (locked or edited)")
 
 
 class TrackResponseSerializer(serializers.Serializer):
     to_frame = serializers.IntegerField()
+    direction = serializers.CharField()
     method = serializers.CharField()
     boxes = TrackBoxSerializer(many=True)
+    ms = serializers.FloatField()
+
+
+class CarryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
+    method = MethodField(required=False, help_text="default: the annotator's setting")
+    direction = DirectionField(required=False, help_text="forward: to the task's last frame (default); backward: "
+                                                         "to its first")
+    boxes = TrackBoxSerializer(many=True, help_text="boxes of this frame to carry")
+    max_frames = StrictIntegerField(required=False, min_value=1, max_value=100000,
+                                    help_text="carry at most this many frames (default: to the end of the task)")
+
+
+class CarryFrameSerializer(serializers.Serializer):
+    frame = serializers.IntegerField()
+    boxes = TrackBoxSerializer(many=True)
+
+
+class CarryTrackSerializer(serializers.Serializer):
+    track_id = serializers.IntegerField()
+    carried = serializers.IntegerField(help_text="frames the track was carried to")
+    last_frame = serializers.IntegerField(allow_null=True, help_text="the last frame it got a box on")
+    stopped_at = serializers.IntegerField(allow_null=True, help_text="the frame where it stopped (null: the end)")
+    reason = serializers.ChoiceField(choices=CARRY_REASONS, help_text=(
+        "end: the task's frames ran out; left: too few points (the object left or is hidden); out_of_range: too far; "
+        "unsure: the fit is not to be trusted; annotated: that frame has a box of this track already (kept); "
+        "limit: this request's time ran out (carry again from last_frame)"))
+    message = serializers.CharField()
+
+
+class CarryResponseSerializer(serializers.Serializer):
+    from_frame = serializers.IntegerField()
+    direction = serializers.CharField()
+    method = serializers.CharField()
+    frames = CarryFrameSerializer(many=True, help_text="in carry order; only frames that got a box")
+    tracks = CarryTrackSerializer(many=True)
+    ms = serializers.FloatField()
+
+
+class InterpolateRequestSerializer(StrictFieldsMixin, serializers.Serializer):
+    """Keyframe a is this frame (``box``), keyframe b is ``to_frame`` (``to_box``), before or after it."""
+
+    track_id = StrictIntegerField()
+    to_frame = StrictIntegerField(help_text="the other keyframe (before or after this one)")
+    box = seven()  # the track's box on this frame (keyframe a)
+    to_box = seven()  # the track's box on to_frame (keyframe b)
+    method = serializers.ChoiceField(choices=INTERPOLATION_METHODS, required=False, help_text=(
+        "motion: the motion model's path alone; guided: refined by the search on each frame's points "
+        "(default: the best the configuration allows)"))
+
+
+class FrameBoxSerializer(serializers.Serializer):
+    frame = serializers.IntegerField()
+    box = seven()
+
+
+class InterpolateResponseSerializer(serializers.Serializer):
+    track_id = serializers.IntegerField()
+    from_frame = serializers.IntegerField()
+    to_frame = serializers.IntegerField()
+    method = serializers.CharField()
+    size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
+    boxes = FrameBoxSerializer(many=True, help_text="the frames strictly between the keyframes, by rising index")
+    ms = serializers.FloatField()
+
+
+class FrameBoxInputSerializer(StrictFieldsMixin, serializers.Serializer):
+    frame = StrictIntegerField()
+    box = seven()
+
+
+class TrackSizeRequestSerializer(StrictFieldsMixin, serializers.Serializer):
+    boxes = FrameBoxInputSerializer(many=True, max_length=1000, help_text="the track's boxes, one per frame")
+    best = StrictIntegerField(required=False, min_value=1, max_value=20,
+                              help_text="the size is the median over this many best-seen frames (default 3)")
+
+
+class SizedBoxSerializer(serializers.Serializer):
+    frame = serializers.IntegerField()
+    box = seven()
+    points = serializers.IntegerField(help_text="points inside the box as given")
+
+
+class TrackSizeResponseSerializer(serializers.Serializer):
+    size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
+    boxes = SizedBoxSerializer(many=True, help_text="each box with the track's size, its bottom kept")
     ms = serializers.FloatField()
 
 
@@ -235,6 +353,7 @@ class SyncStateSerializer(StrictFieldsMixin, serializers.Serializer):
     source = serializers.ChoiceField(choices=Box.Source.choices, required=False)
     locked = StrictBooleanField(required=False)
     deleted = StrictBooleanField(required=False)
+    interpolated = StrictBooleanField(required=False)
     box = seven(required=False)
 
 

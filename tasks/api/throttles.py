@@ -74,6 +74,21 @@ class TrackThrottle(CallerRateThrottle):
     scope = "track"
 
 
+class CarryThrottle(CallerRateThrottle):
+    """The long requests (carry to the end, interpolation, a track's size), one budget: the
+    ``carry`` rate. Where the settings name no ``carry`` rate, ``DEFAULT_CARRY_RATE`` holds (each of
+    these requests may take seconds); an empty ``carry`` rate turns the limit off."""
+
+    scope = "carry"
+
+    def get_rate(self):
+        rates = getattr(settings, "SANE_API_RATES", None) or {}
+        return (rates["carry"] or None) if "carry" in rates else DEFAULT_CARRY_RATE
+
+
+DEFAULT_CARRY_RATE = "20/min"
+
+
 class SyncThrottle(CallerRateThrottle):
     """The tool's write batches: the ``sync`` rate."""
 

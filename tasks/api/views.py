@@ -28,7 +28,7 @@ from tasks.actions.frames import ensure_payload
 from tasks.api import serializers as s
 from tasks.api.errors import PayloadTooLarge, StrictJSONParser, flat_detail
 from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
-from tasks.api.throttles import OneClickThrottle, SyncThrottle, TrackThrottle
+from tasks.api.throttles import CarryThrottle, OneClickThrottle, SyncThrottle, TrackThrottle
 from tasks.configurations import configuration_name
 
 TAG = ["annotation"]
@@ -85,6 +85,7 @@ def assignment_payload(request, assignment) -> dict:
         "configuration": configuration_name(assignment.tool_config),
         "features": act.tool_features(assignment),
         "trackers": act.tool_trackers(assignment),
+        "limits": act.carry_limits(),
         "proposal_min_score": precompute.min_shown_score(),
         "settings": act.tool_settings(assignment),
         "visited_frames": list(assignment.visited_frames or []),
@@ -123,6 +124,7 @@ class FramePoints(AssignmentAPIView):
             response["X-Sane-Points"] = str(frame.point_count)
         response["ETag"] = etag
         response["Cache-Control"] = "private, max-age=86400"
+        act.warm_frame(assignment, frame)  # its one-click context, loaded while the worker looks
         return response
 
 
@@ -142,7 +144,7 @@ class OneClick(AssignmentAPIView):
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
         data = self.valid(s.OneClickRequestSerializer, request.data)
-        return Response(act.one_click_at(assignment, index, data["click"], data.get("params")))
+        return Response(act.one_click_at(assignment, index, data["click"], data.get("params"), data.get("track_id")))
 
 
 class Refit(AssignmentAPIView):
@@ -169,17 +171,66 @@ class EstimateHeight(AssignmentAPIView):
         return Response({"box": act.estimate_box_height(assignment, index, data["box"])})
 
 
+def _refuse_oversized(raw, obstacles: bool = False) -> None:
+    """Too many boxes (or obstacles) are refused on their count, before the serializer checks
+    each one: a 2000-box request costs the server next to nothing."""
+    if isinstance(raw, dict):
+        boxes, obst = raw.get("boxes"), raw.get("obstacles") if obstacles else None
+        act.check_track_size(boxes if isinstance(boxes, list) else None, obst if isinstance(obst, list) else None)
+
+
 class Track(AssignmentAPIView):
     throttle_classes = [TrackThrottle]
 
     @extend_schema(tags=TAG, request=s.TrackRequestSerializer,
                    responses={200: s.TrackResponseSerializer, **_errors(400, 403, 413, 404)},
-                   summary="Carry boxes of this frame to the next one (copy, motion model or guided tracking)")
+                   summary="Carry boxes of this frame to the next (or previous) one (copy, motion model or guided)")
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
+        _refuse_oversized(request.data, obstacles=True)
         data = self.valid(s.TrackRequestSerializer, request.data)
         return Response(act.track_to_next(assignment, index, [dict(b) for b in data["boxes"]], data.get("method"),
-                                          data.get("obstacles")))
+                                          data.get("obstacles"), data.get("direction")))
+
+
+class Carry(AssignmentAPIView):
+    throttle_classes = [CarryThrottle]
+
+    @extend_schema(tags=TAG, request=s.CarryRequestSerializer,
+                   responses={200: s.CarryResponseSerializer, **_errors(400, 403, 413, 404)},
+                   summary="Carry boxes of this frame frame by frame to the end (or start) of the task; says where "
+                           "and why each track stopped")
+    def post(self, request, pk, index):
+        assignment = self.assignment(pk)
+        _refuse_oversized(request.data)
+        data = self.valid(s.CarryRequestSerializer, request.data)
+        return Response(act.carry_to_task_end(assignment, index, [dict(b) for b in data["boxes"]], data.get("method"),
+                                              data.get("direction"), data.get("max_frames")))
+
+
+class Interpolate(AssignmentAPIView):
+    throttle_classes = [CarryThrottle]
+
+    @extend_schema(tags=TAG, request=s.InterpolateRequestSerializer,
+                   responses={200: s.InterpolateResponseSerializer, **_errors(400, 403, 413, 404)},
+                   summary="Fill the frames between two keyframes of a track (this frame and to_frame)")
+    def post(self, request, pk, index):
+        assignment = self.assignment(pk)
+        data = self.valid(s.InterpolateRequestSerializer, request.data)
+        return Response(act.interpolate_track(assignment, index, data["to_frame"], data["track_id"], data["box"],
+                                              data["to_box"], data.get("method")))
+
+
+class TrackSize(AssignmentAPIView):
+    throttle_classes = [CarryThrottle]
+
+    @extend_schema(tags=TAG, request=s.TrackSizeRequestSerializer,
+                   responses={200: s.TrackSizeResponseSerializer, **_errors(400, 403, 413, 404)},
+                   summary="One size for a track from its best-seen frames (the most points inside, then the nearest)")
+    def post(self, request, pk):
+        assignment = self.assignment(pk)
+        data = self.valid(s.TrackSizeRequestSerializer, request.data)
+        return Response(act.track_size_of(assignment, [dict(b) for b in data["boxes"]], data.get("best")))
 
 
 FRAME_PARAM = OpenApiParameter("frame", int, description="only this frame (scene index)")
@@ -204,7 +255,8 @@ class BoxList(AssignmentAPIView):
         data = self.valid(s.BoxCreateSerializer, request.data)
         state, created = act.create_box(assignment, frame=data["frame"], box=data["box"], class_name=data["class_name"],
                                         source=data["source"], track_id=data.get("track_id"), locked=data["locked"],
-                                        uid=data.get("uid"), client_time=data.get("client_time"))
+                                        uid=data.get("uid"), client_time=data.get("client_time"),
+                                        interpolated=data["interpolated"])
         return Response(state, status=status.HTTP_201_CREATED if created else status.HTTP_200_OK)
 
 

@@ -59,3 +59,24 @@ def test_workers_trust_and_links_move_to_annotators_and_back():
     assert Assignment.objects.get(pk=a1.pk).worker_id == Worker.objects.get(external_id="ann").pk
     assert back.get_model("tasks", "ToolSettings").objects.get().worker_id == Worker.objects.get(external_id="ann").pk
     _migrate(latest)
+
+
+@pytest.mark.django_db(transaction=True)
+def test_boxes_made_before_interpolation_are_not_interpolated():
+    latest = _latest()
+    old = _migrate([("tasks", "0006_experiments_simulated")])
+    Project, Scene, Frame = (old.get_model("tasks", n) for n in ("Project", "Scene", "Frame"))
+    Task, Assignment, Box = (old.get_model("tasks", n) for n in ("AnnotationTask", "Assignment", "Box"))
+    scene = Scene.objects.create(project=Project.objects.create(name="m"), name="s", source="x", layout="json",
+                                 source_key="k")
+    frame = Frame.objects.create(scene=scene, index=0, frame_id="0", point_file="p.bin", point_count=1)
+    assignment = Assignment.objects.create(task=Task.objects.create(scene=scene, frame_start=0, frame_end=0),
+                                           token="t1")
+    row = Box.objects.create(assignment=assignment, frame=frame, track_id=0, class_name="Car", source="tracked",
+                             x=1, y=2, z=3, length=4, width=2, height=1.5, yaw=0)
+    new = _migrate(latest)
+    assert new.get_model("tasks", "Box").objects.get(pk=row.pk).interpolated is False
+    new.get_model("tasks", "Box").objects.filter(pk=row.pk).update(interpolated=True)
+    back = _migrate([("tasks", "0006_experiments_simulated")])  # and back: the column goes, the box stays
+    assert back.get_model("tasks", "Box").objects.get(pk=row.pk).track_id == 0
+    _migrate(latest)

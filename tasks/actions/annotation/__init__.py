@@ -32,9 +32,19 @@ from tasks.actions.annotation.boxes import (
     next_track_id,
     update_box,
 )
+from tasks.actions.annotation.carry import (
+    CARRY_REASONS,
+    INTERPOLATION_METHODS,
+    carry_limits,
+    carry_to_task_end,
+    interpolate_track,
+    track_size_of,
+)
 from tasks.actions.annotation.engine import (
     CONTEXT_CACHE_SIZE,
+    DIRECTIONS,
     cached_frame_count,
+    check_track_size,
     clear_context_cache,
     context_cache_size,
     estimate_box_height,
@@ -48,6 +58,7 @@ from tasks.actions.annotation.engine import (
 )
 from tasks.actions.annotation.errors import AnnotationError, Closed, Conflict, FeatureDisabled, NotFound
 from tasks.actions.annotation.events import clean_events, record_events
+from tasks.actions.annotation.prefetch import warm_frame
 from tasks.actions.annotation.settings import (
     SETTING_RULES,
     TRACKERS,
@@ -68,8 +79,10 @@ __all__ = [
     "list_boxes", "next_track_id", "update_box", "CONTEXT_CACHE_SIZE", "context_cache_size",
     "cached_frame_count", "clear_context_cache",
     "estimate_box_height", "frame_context", "frame_proposals", "one_click_at", "oneclick_params", "refit_box",
-    "track_to_next", "tracking_params", "AnnotationError", "Closed", "Conflict", "FeatureDisabled", "NotFound",
+    "track_to_next", "tracking_params", "CARRY_REASONS", "DIRECTIONS", "INTERPOLATION_METHODS", "carry_limits",
+    "carry_to_task_end", "interpolate_track", "track_size_of", "AnnotationError", "Closed", "Conflict",
+    "FeatureDisabled", "NotFound",
     "clean_events", "record_events", "SETTING_RULES", "TRACKERS", "clean_settings", "default_settings",
     "save_tool_settings", "tool_settings", "submit", "IDLE_AFTER_S", "active_seconds", "object_times",
-    "timing_summary",
+    "timing_summary", "warm_frame", "check_track_size",
 ]

@@ -43,7 +43,8 @@ def apply_batch(assignment: Assignment, ops: list[dict], events: list[dict]) -> 
                 state, created = create_box(
                     assignment, frame=s.get("frame"), box=s.get("box"), class_name=s.get("class_name"),
                     source=s.get("source", Box.Source.MANUAL), track_id=s.get("track_id"),
-                    locked=bool(s.get("locked", False)), uid=uid, client_time=op.get("client_time"), op_id=key)
+                    locked=bool(s.get("locked", False)), uid=uid, client_time=op.get("client_time"), op_id=key,
+                    interpolated=bool(s.get("interpolated", False)))
                 results.append({"id": key, "uid": uid, "status": 201 if created else 200, "box": state})
             elif op.get("op") == "update":
                 s = {k: v for k, v in (op.get("state") or {}).items() if k in EDITABLE}

@@ -23,14 +23,15 @@ from tasks.actions.annotation.errors import AnnotationError, Conflict, NotFound
 from tasks.models import AnnotationEvent, Assignment, Box
 
 MIN_SIZE, MAX_SIZE = 0.05, 40.0  # metres: what a box side may be
-EDITABLE = ("box", "class_name", "track_id", "locked", "deleted")
+EDITABLE = ("box", "class_name", "track_id", "locked", "deleted", "interpolated")
 
 
 def box_state(row: Box) -> dict:
     """The API form of a box: the engine's 7 numbers plus what the tool needs."""
     return {
         "uid": str(row.uid), "frame": row.frame.index, "track_id": row.track_id, "class_name": row.class_name,
-        "source": row.source, "locked": row.locked, "deleted": row.deleted, "version": row.version,
+        "source": row.source, "locked": row.locked, "deleted": row.deleted, "interpolated": row.interpolated,
+        "version": row.version,
         "box": [float(v) for v in row.as_array()],
         "created_at": row.created_at.isoformat() if row.created_at else None,
         "updated_at": row.updated_at.isoformat() if row.updated_at else None,
@@ -75,9 +76,11 @@ def next_track_id(assignment: Assignment) -> int:
     return 0 if top is None else int(top) + 1
 
 
-def _same(row: Box, geometry: np.ndarray, class_name: str, track_id: int, locked: bool, deleted: bool) -> bool:
+def _same(row: Box, geometry: np.ndarray, class_name: str, track_id: int, locked: bool, deleted: bool,
+          interpolated: bool | None = None) -> bool:
     return (np.allclose(row.as_array(), geometry, atol=1e-6, rtol=0) and row.class_name == class_name
-            and row.track_id == track_id and bool(row.locked) == bool(locked) and bool(row.deleted) == bool(deleted))
+            and row.track_id == track_id and bool(row.locked) == bool(locked) and bool(row.deleted) == bool(deleted)
+            and (interpolated is None or bool(row.interpolated) == bool(interpolated)))
 
 
 def _when(client_time) -> datetime:
@@ -109,10 +112,13 @@ def _track_clash(assignment, frame, track_id) -> Conflict:
 
 @transaction.atomic
 def create_box(assignment: Assignment, *, frame: int, box, class_name: str, source: str = Box.Source.MANUAL,
-               track_id=None, locked: bool = False, uid=None, client_time=None, op_id: str = "") -> tuple[dict, bool]:
+               track_id=None, locked: bool = False, uid=None, client_time=None, op_id: str = "",
+               interpolated: bool = False) -> tuple[dict, bool]:
     """Store a new box; returns (state, created). A create resent with the same uid and content
     returns the stored box (created False); with other content it is a Conflict. ``op_id``: the
-    browser's id of this write, recorded with its event (``apply_batch`` answers a resent op from it)."""
+    browser's id of this write, recorded with its event (``apply_batch`` answers a resent op from it).
+    ``interpolated``: the tool filled this box between two keyframes (``interpolate_track``); the
+    mark stays until the annotator edits or confirms the box."""
     ensure_open(assignment)
     frame_row = frame_in_range(assignment, frame)
     geometry = clean_geometry(box)
@@ -137,18 +143,22 @@ def create_box(assignment: Assignment, *, frame: int, box, class_name: str, sour
     try:
         with transaction.atomic():
             row = Box.objects.create(assignment=assignment, frame=frame_row, track_id=track_id, class_name=class_name,
-                                     source=source, locked=bool(locked), **kwargs, **Box.geometry_kwargs(geometry))
+                                     source=source, locked=bool(locked), interpolated=bool(interpolated), **kwargs,
+                                     **Box.geometry_kwargs(geometry))
     except IntegrityError:
         raise _track_clash(assignment, frame_row, track_id) from None
-    _record(assignment, "box_create", frame_row, row, {"source": source, "track_id": track_id, "version": 1},
-            client_time, op_id)
+    data = {"source": source, "track_id": track_id, "version": 1, **({"interpolated": True} if interpolated else {})}
+    _record(assignment, "box_create", frame_row, row, data, client_time, op_id)
     return box_state(row), True
 
 
 @transaction.atomic
 def update_box(assignment: Assignment, uid, version, changes: dict, client_time=None, op_id: str = "") -> dict:
-    """Apply ``changes`` (any of box, class_name, track_id, locked, deleted) to the box at
-    ``version``; the result has version + 1. A locked box refuses changes until it is unlocked."""
+    """Apply ``changes`` (any of box, class_name, track_id, locked, deleted, interpolated) to the box
+    at ``version``; the result has version + 1. A locked box refuses changes until it is unlocked.
+    Any accepted change clears the box's ``interpolated`` mark (the annotator touched it) unless the
+    change names ``interpolated`` itself (the tool's undo puts the mark back that way; ``false`` alone
+    is the explicit confirm)."""
     ensure_open(assignment)
     unknown = sorted(set(changes) - set(EDITABLE))
     if unknown:
@@ -165,8 +175,10 @@ def update_box(assignment: Assignment, uid, version, changes: dict, client_time=
     track_id = clean_track_id(changes["track_id"]) if "track_id" in changes else row.track_id
     locked = bool(changes.get("locked", row.locked))
     deleted = bool(changes.get("deleted", row.deleted))
+    interpolated = bool(changes["interpolated"]) if "interpolated" in changes else False
     if row.version != version:
-        if row.version == version + 1 and _same(row, geometry, class_name, track_id, locked, deleted):
+        if row.version == version + 1 and _same(row, geometry, class_name, track_id, locked, deleted,
+                                                interpolated if "interpolated" in changes else None):
             return box_state(row)  # our own write, answered once already: the answer was lost
         raise Conflict(f"This box was changed elsewhere (another tab or device): the server has version "
                        f"{row.version}, this change was based on version {version}. The saved box is shown; "
@@ -177,14 +189,15 @@ def update_box(assignment: Assignment, uid, version, changes: dict, client_time=
         raise AnnotationError("This box is locked (finalised): unlock it before changing or deleting it.",
                               current=box_state(row))
     compared = (("class_name", row.class_name, class_name), ("track_id", row.track_id, track_id),
-                ("locked", row.locked, locked), ("deleted", row.deleted, deleted))
+                ("locked", row.locked, locked), ("deleted", row.deleted, deleted),
+                ("interpolated", row.interpolated, interpolated))
     changed = [name for name, old, new in compared if old != new]
     if not np.allclose(row.as_array(), geometry, atol=1e-9, rtol=0):
         changed.append("box")
     for name, value in Box.geometry_kwargs(geometry).items():
         setattr(row, name, value)
     row_track = row.track_id
-    row.class_name, row.track_id, row.locked = class_name, track_id, locked
+    row.class_name, row.track_id, row.locked, row.interpolated = class_name, track_id, locked, interpolated
     was_deleted, row.deleted = row.deleted, deleted
     moved_track, row.version = track_id != row_track, row.version + 1
     if not moved_track:  # only a new track id can clash with another box

@@ -24,7 +24,8 @@ from sane.errors import InputError
 from sane.oneclick import OneClickParams, build_context, estimate_height, fit_box_to_points, one_click
 from sane.oneclick.store import context_from_bytes, context_to_bytes, context_version
 from sane.segmentation.base import SegmentationResult
-from sane.tracking import Observation, TrackingParams, motion_only, track_next_frame
+from sane.tracking import Observation, TrackingParams, apply_track_size, motion_only, track_next_frame, track_size
+from tasks.actions.annotation import prefetch
 from tasks.actions.annotation.assignment import frame_in_range, require_feature, require_tracker
 from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_id
 from tasks.actions.annotation.settings import TRACKERS, tool_settings
@@ -136,11 +137,44 @@ def frame_context(frame: Frame):
             if key in _contexts:
                 return _contexts[key]
         ctx = load_or_build_context(frame)
-        with _contexts_lock:
-            _contexts[key] = ctx
-            while len(_contexts) > context_cache_size():
-                _contexts.popitem(last=False)
+        _remember(key, ctx)
+    prefetch.prefetch_contexts(prefetch.frames_ahead(frame))  # the worker moves on: load the next ones now
     return ctx
+
+
+def _remember(key, ctx) -> None:
+    with _contexts_lock:
+        _contexts[key] = ctx
+        _contexts.move_to_end(key)
+        while len(_contexts) > context_cache_size():
+            _contexts.popitem(last=False)
+
+
+def context_key(frame: Frame) -> tuple:
+    """What identifies a frame's context in the cache (its files: a re-imported frame is another)."""
+    return _context_key(frame)
+
+
+def is_context_cached(key) -> bool:
+    with _contexts_lock:
+        return key in _contexts
+
+
+def load_stored_into_cache(frame: Frame) -> bool:
+    """Load the frame's STORED context into this process's cache (never builds one: that is the
+    click's or precompute's work); True when it is cached afterwards. Used by ``prefetch``."""
+    key = _context_key(frame)
+    with _build_lock:  # a click on this frame meanwhile waits for this load instead of loading it again
+        if is_context_cached(key):
+            return True
+        if not default_storage.exists(context_storage_name(frame)):
+            return False
+        points = load_frame_points(frame)
+        ctx = _load_stored_context(frame, points, _stored_segmentation(frame, points.shape[0]))
+        if ctx is None:
+            return False
+        _remember(key, ctx)
+        return True
 
 
 def cached_frame_count() -> int:
@@ -161,10 +195,24 @@ def oneclick_params(assignment: Assignment, overrides: dict | None = None):
     return OneClickParams.from_dict(data)
 
 
-def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dict | None = None) -> dict:
-    """The engine's one-click on a stored frame: {ok, reason, box, class_name, point_count, ms}."""
+def track_size_for_oneclick(assignment: Assignment, track_id: int, frame_index: int) -> np.ndarray | None:
+    """The size of track ``track_id`` from its stored boxes on the other frames, ranked by range (the
+    nearest views: a one-click must stay fast, so no points are read), or None when it has none."""
+    rows = Box.objects.filter(assignment=assignment, deleted=False, track_id=track_id) \
+        .exclude(frame__index=frame_index)
+    arr = np.array([r.as_array() for r in rows]).reshape(-1, 7)
+    return None if arr.shape[0] == 0 else track_size(arr)
+
+
+def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dict | None = None,
+                 track_id=None) -> dict:
+    """The engine's one-click on a stored frame: {ok, reason, box, class_name, point_count, ms,
+    track_size}. ``track_id``: the object already has this track (in a sequence): the box gets the
+    track's size (``track_size_for_oneclick``, its bottom kept); ``track_size`` answers it, or None
+    (no track named, or the track has no other box: one-click's own size)."""
     require_feature(assignment, "oneclick")
     frame = frame_in_range(assignment, frame_index)
+    track_id = None if track_id is None else clean_track_id(track_id)
     started = time.perf_counter()
     cold = not _is_cached(frame)
     ctx = frame_context(frame)
@@ -173,6 +221,12 @@ def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dic
     out.pop("indices")
     out["point_count"] = int(result.indices.size)
     out["context_cached"] = not cold
+    out["track_size"] = None
+    if track_id is not None and result.ok and out.get("box") is not None:
+        size = track_size_for_oneclick(assignment, track_id, frame.index)
+        if size is not None:
+            out["box"] = [float(v) for v in clean_geometry(apply_track_size(np.asarray(out["box"])[None], size)[0])]
+            out["track_size"] = [float(v) for v in size]
     out["ms"] = round((time.perf_counter() - started) * 1000.0, 2)
     if out["class_name"] is not None and out["class_name"] not in (assignment.task.scene.project.ontology or []):
         out["class_name"] = None
@@ -226,7 +280,7 @@ DEFAULT_TRACK_MAX_BOXES = 200
 DEFAULT_TRACK_MAX_OBSTACLES = 200
 
 
-def _check_track_size(boxes, obstacles) -> None:
+def check_track_size(boxes, obstacles) -> None:
     """One track request carries at most SANE_TRACK_MAX_BOXES boxes past SANE_TRACK_MAX_OBSTACLES
     obstacles (more than any real frame holds): the guided tracker's time grows with both."""
     max_boxes = int(getattr(settings, "SANE_TRACK_MAX_BOXES", DEFAULT_TRACK_MAX_BOXES))
@@ -238,57 +292,95 @@ def _check_track_size(boxes, obstacles) -> None:
         raise InputError(f"at most {max_obstacles} obstacles can be given in one request, got {n_obstacles}")
 
 
-def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], method: str | None = None,
-                  obstacles=None) -> dict:
-    """Carry ``boxes`` ([{track_id, box}] of frame ``from_index``) to the next frame.
+DIRECTIONS = ("forward", "backward")
 
-    The annotator's earlier boxes of the same tracks feed the motion model (with the frames'
-    poses, so ego motion is not object motion). ``obstacles``: boxes already final in the next
-    frame (locked, or edited there): the tracker never moves them and keeps the others off them.
-    Returns {"to_frame", "method", "boxes": [{track_id, box}], "ms"}; nothing is stored.
+
+def clean_direction(direction) -> int:
+    """+1 for "forward" (the default), -1 for "backward"; InputError otherwise."""
+    direction = direction or "forward"
+    if direction not in DIRECTIONS:
+        raise InputError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
+    return 1 if direction == "forward" else -1
+
+
+def track_history(assignment: Assignment, track_ids, src: Frame, step: int, params) -> list[list]:
+    """Per track, the annotator's boxes the motion model learns from, in the order a carry from
+    ``src`` in direction ``step`` (+1 / -1) would have visited them: forward, the frames before
+    ``src`` (up to ``params.max_history``) by rising index; backward, the frames after it by
+    falling index (the latest frame first, the one next to ``src`` last)."""
+    scene = src.scene
+    poses = scene.has_poses
+    rows = Box.objects.filter(assignment=assignment, deleted=False, track_id__in=list(track_ids),
+                              frame__scene_id=scene.pk).select_related("frame")
+    if step > 0:
+        rows = rows.filter(frame__index__lt=src.index, frame__index__gte=src.index - params.max_history)
+        rows = rows.order_by("frame__index")
+    else:
+        rows = rows.filter(frame__index__gt=src.index, frame__index__lte=src.index + params.max_history)
+        rows = rows.order_by("-frame__index")
+    history: dict[int, list] = {t: [] for t in track_ids}
+    for row in rows:
+        history[row.track_id].append(Observation(row.as_array(), _frame_time(row.frame, params.dt),
+                                                 row.frame.pose_array() if poses else None))
+    return [history[t] for t in track_ids]
+
+
+def frame_points(frame: Frame):
+    """The frame's points: from the one-click context when it is cached, else loaded."""
+    return frame_context(frame).points if _is_cached(frame) else load_frame_points(frame)
+
+
+def clean_track_boxes(boxes: list[dict]) -> tuple[list[int], np.ndarray]:
+    """Track ids (each once) and the (M, 7) boxes of a [{track_id, box}] list."""
+    track_ids = [clean_track_id(b.get("track_id")) for b in boxes]
+    if len(set(track_ids)) != len(track_ids):
+        raise InputError("each track may appear once in the boxes to carry")
+    return track_ids, np.array([clean_geometry(b.get("box")) for b in boxes]).reshape(-1, 7)
+
+
+def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], method: str | None = None,
+                  obstacles=None, direction: str | None = None) -> dict:
+    """Carry ``boxes`` ([{track_id, box}] of frame ``from_index``) to the next frame (``direction``
+    "forward", the default) or to the previous one ("backward").
+
+    The annotator's other boxes of the same tracks feed the motion model (with the frames' poses,
+    so ego motion is not object motion): forward the earlier frames', backward the later frames'
+    (``track_history``). ``obstacles``: boxes already final in the target frame (locked, or edited
+    there): the tracker never moves them and keeps the others off them.
+    Returns {"to_frame", "direction", "method", "boxes": [{track_id, box}], "ms"}; nothing is stored.
     At most SANE_TRACK_MAX_BOXES boxes and SANE_TRACK_MAX_OBSTACLES obstacles: more is refused
     (InputError, a 400) before any work.
     """
-    _check_track_size(boxes, obstacles)
+    check_track_size(boxes, obstacles)
+    step = clean_direction(direction)
     method = method or tool_settings(assignment)["tracker"]
     if method not in TRACKERS:
         raise InputError(f"tracker must be one of {list(TRACKERS)}, got {method!r}")
     require_tracker(assignment, method)
     src = frame_in_range(assignment, from_index)
-    dst = frame_in_range(assignment, int(from_index) + 1)
+    dst = frame_in_range(assignment, int(from_index) + step)
     started = time.perf_counter()
-    track_ids = [clean_track_id(b.get("track_id")) for b in boxes]
-    if len(set(track_ids)) != len(track_ids):
-        raise InputError("each track may appear once in the boxes to carry")
-    prev = np.array([clean_geometry(b.get("box")) for b in boxes]).reshape(-1, 7)
+    track_ids, prev = clean_track_boxes(boxes)
     obst = np.array([clean_geometry(b) for b in (obstacles or [])]).reshape(-1, 7)
     out = prev.copy()
     if prev.shape[0] and method != "copy":
         params = tracking_params(assignment)
-        scene = src.scene
-        poses = scene.has_poses
-        earlier = (Box.objects.filter(assignment=assignment, deleted=False, track_id__in=track_ids,
-                                      frame__scene_id=scene.pk, frame__index__lt=src.index,
-                                      frame__index__gte=src.index - params.max_history)
-                   .select_related("frame").order_by("frame__index"))
-        history: dict[int, list] = {t: [] for t in track_ids}
-        for row in earlier:
-            history[row.track_id].append(Observation(row.as_array(), _frame_time(row.frame, params.dt),
-                                                     row.frame.pose_array() if poses else None))
-        hist = [history[t] for t in track_ids]
+        poses = src.scene.has_poses
+        hist = track_history(assignment, track_ids, src, step, params)
         common = dict(time_prev=_frame_time(src, params.dt), time_next=_frame_time(dst, params.dt))
         pose_prev = src.pose_array() if poses else None
         pose_next = dst.pose_array() if poses else None
         if method == "motion":
             out = motion_only(prev, hist, pose_prev, pose_next, params, **common)
         else:
-            points = frame_context(dst).points if _is_cached(dst) else load_frame_points(dst)
-            out = track_next_frame(prev, hist, points, pose_prev, pose_next, params, method="guided",
+            out = track_next_frame(prev, hist, frame_points(dst), pose_prev, pose_next, params, method="guided",
                                    obstacles=obst if obst.shape[0] else None, **common)
     result = [{"track_id": t, "box": [float(v) for v in clean_geometry(b)]} for t, b in zip(track_ids, out)]
     ms = round((time.perf_counter() - started) * 1000.0, 2)
-    _record(assignment, "track", dst, data={"method": method, "boxes": len(result), "ms": ms, "from": src.index})
-    return {"to_frame": dst.index, "method": method, "boxes": result, "ms": ms}
+    name = "forward" if step > 0 else "backward"
+    _record(assignment, "track", dst, data={"method": method, "boxes": len(result), "ms": ms, "from": src.index,
+                                            "direction": name})
+    return {"to_frame": dst.index, "direction": name, "method": method, "boxes": result, "ms": ms}
 
 
 def frame_proposals(assignment: Assignment, frame_index: int) -> list[dict]:

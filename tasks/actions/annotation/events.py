@@ -18,6 +18,8 @@ from tasks.effort import ACTION_KIND, ACTION_WHATS
 from tasks.models import AnnotationEvent, Assignment, Box
 from tasks.timing import BOX_EVENT_KINDS
 
+SERVER_KINDS = ("oneclick", "track", "carry", "interpolate", "track_size", "submit")  # the server records these
+
 
 def clean_events(assignment: Assignment, events: list[dict], refused: list | None = None,
                  known: set[str] | None = None) -> list[AnnotationEvent]:
@@ -58,7 +60,7 @@ def _clean_event(assignment, e, uid, frames, boxes, known) -> AnnotationEvent | 
     kind = str(e.get("kind") or "")
     if not kind or len(kind) > 40:
         raise InputError(f"event kind must be 1-40 characters, got {kind!r}")
-    if kind in BOX_EVENT_KINDS or kind in ("oneclick", "track", "submit"):
+    if kind in BOX_EVENT_KINDS or kind in SERVER_KINDS:
         raise InputError(f"{kind} events are recorded by the server itself")
     frame = frames.get(e.get("frame")) if e.get("frame") is not None else None
     if e.get("frame") is not None and frame is None:

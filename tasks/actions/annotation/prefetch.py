@@ -1,0 +1,96 @@
+"""Contexts loaded ahead, so a web process's first click on a frame costs what a later one does.
+
+When a web process meets a frame (its points are fetched, or its context is needed), it loads the
+stored one-click contexts of that frame and the next ones of the task in one background thread: the
+worker moves on frame by frame, and any of the web processes may answer the next click. Only stored
+contexts are loaded (precompute stores them); a frame without one is left to the click that needs
+it. The thread touches no database: the frames' file names are read in the request beforehand.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+from tasks.models import Frame
+
+log = logging.getLogger(__name__)
+
+AHEAD = 2  # frames after the one met
+MAX_PENDING = 8  # loads queued at once; more are dropped (the click loads its own)
+
+_executor: ThreadPoolExecutor | None = None
+_pending: set = set()
+_lock = threading.Lock()
+
+
+def frames_ahead(frame: Frame, ahead: int = AHEAD, last_index: int | None = None) -> list[Frame]:
+    """The ``ahead`` frames after ``frame`` in its scene, not past ``last_index`` (the task's last frame)."""
+    top = frame.index + ahead if last_index is None else min(int(last_index), frame.index + ahead)
+    return list(Frame.objects.filter(scene_id=frame.scene_id, index__gt=frame.index, index__lte=top)
+                .only("id", "scene_id", "index", "point_file", "segmentation_file").order_by("index"))
+
+
+def warm_frame(assignment, frame: Frame) -> int:
+    """The tool opened ``frame`` (its points were fetched): load its context and the next frame's
+    in the background, when the assignment can one-click at all."""
+    from tasks.actions.annotation.assignment import tool_features
+
+    if "oneclick" not in tool_features(assignment):
+        return 0
+    return prefetch_contexts([frame, *frames_ahead(frame, 1, assignment.task.frame_end)])
+
+
+def prefetch_contexts(frames: list[Frame]) -> int:
+    """Queue the loading of these frames' stored contexts into this process's cache; returns how
+    many were queued (those cached or queued already are skipped)."""
+    from tasks.actions.annotation import engine  # engine calls this module: import it late
+
+    queued = 0
+    for frame in frames:
+        key = engine.context_key(frame)
+        with _lock:
+            if key in _pending or len(_pending) >= MAX_PENDING or engine.is_context_cached(key):
+                continue
+            _pending.add(key)
+        _pool().submit(_load, frame, key)
+        queued += 1
+    return queued
+
+
+def pending_count() -> int:
+    with _lock:
+        return len(_pending)
+
+
+def wait_idle(timeout: float = 10.0) -> bool:
+    """Block until the queued loads are done (tests, and a process shutting down)."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if not pending_count():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _executor
+    with _lock:
+        if _executor is None:
+            _executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sane-context-prefetch")
+        return _executor
+
+
+def _load(frame: Frame, key) -> None:
+    from tasks.actions.annotation import engine
+
+    try:
+        engine.load_stored_into_cache(frame)
+    except Exception:  # noqa: BLE001 - a failed prefetch only costs the click its own load
+        log.exception("prefetching the one-click context of frame %s failed", frame.pk)
+    finally:
+        with _lock:
+            _pending.discard(key)
