@@ -44,7 +44,7 @@ def test_meeting_a_frame_loads_the_next_ones(stored):
 def test_prefetch_never_builds_a_context(scene):
     f = _frames(scene)
     act.clear_context_cache()
-    assert prefetch.prefetch_contexts(f[:2]) == 2
+    assert engine.prefetch_contexts(f[:2]) == 2
     assert prefetch.wait_idle()
     assert not any(_cached(x) for x in f)  # nothing stored: left to the click that needs it
     assert not engine.default_storage.exists(engine.context_storage_name(f[0]))
@@ -52,10 +52,10 @@ def test_prefetch_never_builds_a_context(scene):
 
 def test_a_frame_queued_twice_is_loaded_once(stored):
     f = _frames(stored)
-    first = prefetch.prefetch_contexts([f[2], f[2]])
+    first = engine.prefetch_contexts([f[2], f[2]])
     prefetch.wait_idle()
     assert first == 1 and _cached(f[2])
-    assert prefetch.prefetch_contexts([f[2]]) == 0  # cached already
+    assert engine.prefetch_contexts([f[2]]) == 0  # cached already
 
 
 def test_fetching_a_frames_points_warms_it_and_the_next(stored):

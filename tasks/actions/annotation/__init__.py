@@ -55,10 +55,10 @@ from tasks.actions.annotation.engine import (
     refit_box,
     track_to_next,
     tracking_params,
+    warm_frame,
 )
 from tasks.actions.annotation.errors import AnnotationError, Closed, Conflict, FeatureDisabled, NotFound
 from tasks.actions.annotation.events import clean_events, record_events
-from tasks.actions.annotation.prefetch import warm_frame
 from tasks.actions.annotation.settings import (
     SETTING_RULES,
     TRACKERS,

@@ -26,7 +26,7 @@ from sane.oneclick.store import context_from_bytes, context_to_bytes, context_ve
 from sane.segmentation.base import SegmentationResult
 from sane.tracking import Observation, TrackingParams, apply_track_size, motion_only, track_next_frame, track_size
 from tasks.actions.annotation import prefetch
-from tasks.actions.annotation.assignment import frame_in_range, require_feature, require_tracker
+from tasks.actions.annotation.assignment import frame_in_range, require_feature, require_tracker, tool_features
 from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_id
 from tasks.actions.annotation.settings import TRACKERS, tool_settings
 from tasks.actions.frames import load_frame_points, save_file
@@ -138,8 +138,21 @@ def frame_context(frame: Frame):
                 return _contexts[key]
         ctx = load_or_build_context(frame)
         _remember(key, ctx)
-    prefetch.prefetch_contexts(prefetch.frames_ahead(frame))  # the worker moves on: load the next ones now
+    prefetch_contexts(prefetch.frames_ahead(frame))  # the worker moves on: load the next ones now
     return ctx
+
+
+def prefetch_contexts(frames) -> int:
+    """Load these frames' stored contexts into this process's cache in the background (``prefetch``)."""
+    return prefetch.prefetch_contexts(frames, context_key, is_context_cached, load_stored_into_cache)
+
+
+def warm_frame(assignment: Assignment, frame: Frame) -> int:
+    """The tool opened ``frame`` (its points were fetched): load its context and the next frame's
+    in the background, when the assignment can one-click at all."""
+    if "oneclick" not in tool_features(assignment):
+        return 0
+    return prefetch_contexts([frame, *prefetch.frames_ahead(frame, 1, assignment.task.frame_end)])
 
 
 def _remember(key, ctx) -> None:

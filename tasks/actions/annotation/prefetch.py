@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 from tasks.models import Frame
@@ -32,29 +33,18 @@ def frames_ahead(frame: Frame, ahead: int = AHEAD, last_index: int | None = None
                 .only("id", "scene_id", "index", "point_file", "segmentation_file").order_by("index"))
 
 
-def warm_frame(assignment, frame: Frame) -> int:
-    """The tool opened ``frame`` (its points were fetched): load its context and the next frame's
-    in the background, when the assignment can one-click at all."""
-    from tasks.actions.annotation.assignment import tool_features
-
-    if "oneclick" not in tool_features(assignment):
-        return 0
-    return prefetch_contexts([frame, *frames_ahead(frame, 1, assignment.task.frame_end)])
-
-
-def prefetch_contexts(frames: list[Frame]) -> int:
-    """Queue the loading of these frames' stored contexts into this process's cache; returns how
-    many were queued (those cached or queued already are skipped)."""
-    from tasks.actions.annotation import engine  # engine calls this module: import it late
-
+def prefetch_contexts(frames: list[Frame], key: Callable, cached: Callable, load: Callable) -> int:
+    """Queue ``load(frame)`` in the background for each frame whose ``key(frame)`` is neither
+    ``cached(key)`` nor queued already; returns how many were queued. The engine module passes its
+    cache's functions (``engine.prefetch_next``), so this one knows nothing of contexts."""
     queued = 0
     for frame in frames:
-        key = engine.context_key(frame)
+        k = key(frame)
         with _lock:
-            if key in _pending or len(_pending) >= MAX_PENDING or engine.is_context_cached(key):
+            if k in _pending or len(_pending) >= MAX_PENDING or cached(k):
                 continue
-            _pending.add(key)
-        _pool().submit(_load, frame, key)
+            _pending.add(k)
+        _pool().submit(_load, frame, k, load)
         queued += 1
     return queued
 
@@ -84,11 +74,9 @@ def _pool() -> ThreadPoolExecutor:
         return _executor
 
 
-def _load(frame: Frame, key) -> None:
-    from tasks.actions.annotation import engine
-
+def _load(frame: Frame, key, load: Callable) -> None:
     try:
-        engine.load_stored_into_cache(frame)
+        load(frame)
     except Exception:  # noqa: BLE001 - a failed prefetch only costs the click its own load
         log.exception("prefetching the one-click context of frame %s failed", frame.pk)
     finally:
