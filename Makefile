@@ -10,26 +10,35 @@ PYTEST_ARGS ?=
 .PHONY: setup demo test check bench clean screenshots load-bench recovery-bench
 
 $(VENV)/.installed: pyproject.toml
+	@echo "==> Python environment ($(VENV)): installing the packages (the first time takes a few minutes)"
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --progress-bar on -e '.[dev]'
 	touch $@
 
 node_modules/.installed: package.json package-lock.json
+	@echo "==> JavaScript packages (node_modules): npm ci"
 	npm ci --no-audit --no-fund --loglevel=error
 	touch $@
 
 setup: $(VENV)/.installed node_modules/.installed
 
+# `make demo PORT=8301`: the server, and the crowd start links demo_setup and the admin publish, use
+# SANE_SITE_URL (default http://HOST:PORT). The admin account keeps its password; RESET_ADMIN=1 sets a new one.
+SANE_SITE_URL ?= http://$(HOST):$(PORT)
+RESET_ADMIN ?=
+DEMO_ADMIN_FILE ?= $(or $(SANE_VAR_DIR),var)/demo-admin.txt
+
+demo: export SANE_SITE_URL := $(SANE_SITE_URL)
 demo: setup
+	@echo "==> [1/4] database: applying migrations"
 	$(PY) manage.py migrate --noinput
-	$(PY) manage.py bootstrap_admin
-	SANE_SITE_URL=http://$(HOST):$(PORT) $(PY) manage.py demo_setup
-	@echo ""
-	@echo "SAnE is starting on http://$(HOST):$(PORT)/"
-	@echo "  admin (project managers): http://$(HOST):$(PORT)/admin/"
-	@echo "  API documentation:        http://$(HOST):$(PORT)/api/docs/"
-	@echo ""
+	@echo "==> [2/4] admin account"
+	$(PY) manage.py bootstrap_admin --remember $(DEMO_ADMIN_FILE)$(if $(filter 1 yes true,$(RESET_ADMIN)), --reset-password)
+	@echo "==> [3/4] demo project: import, precompute (about a minute the first time), annotation tasks"
+	$(PY) manage.py demo_setup
+	@echo "==> [4/4] starting the server"
+	@$(PY) manage.py demo_summary --remember $(DEMO_ADMIN_FILE)
 	$(PY) manage.py runserver $(HOST):$(PORT)
 
 test: setup

@@ -38,9 +38,20 @@ class ReadOnlyAdmin(admin.ModelAdmin):
         return False
 
 
+LABEL_CHOICES = {
+    "reference": "reference — the source's boxes are ground truth: gold frames score workers against them, "
+                 "and reports compare with them",
+    "proposals": "proposals — the source's boxes are offered to workers as proposals to accept or fix "
+                 "(e.g. another tool's or a model's labels)",
+    "ignore": "ignore — the source's boxes are not imported: workers start from the points alone",
+}
+
+
 class ImportForm(forms.Form):
     path = forms.CharField(required=False, help_text="a data folder or JSON scene file on the server")
-    labels = forms.ChoiceField(choices=[(m, m) for m in LABEL_MODES], initial="reference")
+    labels = forms.ChoiceField(choices=[(m, LABEL_CHOICES.get(m, m)) for m in LABEL_MODES], initial="reference",
+                               widget=forms.RadioSelect,
+                               help_text="what the boxes that come with the data become")
     synthetic = forms.IntegerField(min_value=0, max_value=20, initial=0, help_text="synthetic scenes to add")
     synthetic_frames = forms.IntegerField(min_value=1, max_value=200, initial=10)
 
@@ -95,6 +106,8 @@ class ProjectAdmin(admin.ModelAdmin):
                         messages.error(request, f"{r.name}: {r.error}")
                     else:
                         messages.success(request, f"{r.name}: {'imported' if r.created else 'already there'}")
+                messages.info(request, "Next: select the new scenes below and run the action \"Precompute "
+                                       "segmentation, proposals and tracks\", then \"Create annotation tasks\".")
                 return redirect(reverse("admin:tasks_scene_changelist") + f"?project__id__exact={pk}")
         context = {**self.admin_site.each_context(request), "form": form, "project": project, "error": error,
                    "title": f"Import scenes into {project}", "opts": self.model._meta}
@@ -108,17 +121,27 @@ class ProjectAdmin(admin.ModelAdmin):
 
 @admin.register(Scene)
 class SceneAdmin(admin.ModelAdmin):
-    list_display = ("name", "project", "layout", "frame_count", "has_poses", "status", "progress_bar", "updated_at")
+    # six short columns, so the list fits a 1280-1440 px window (status and progress share one column)
+    list_display = ("name", "project", "layout", "frames", "state", "updated_at")
     list_filter = ("project", "layout", "status", "has_poses")
     search_fields = ("name", "source")
     readonly_fields = ("source", "layout", "source_key", "frame_count", "has_poses", "status", "progress",
                        "status_message", "created_at", "updated_at")
     actions = ["precompute", "create_tasks"]
 
-    @admin.display(description="progress")
-    def progress_bar(self, obj):
-        return format_html('<progress value="{}" max="100"></progress> {}%', int(obj.progress * 100),
-                           int(obj.progress * 100))
+    @admin.display(description="frames", ordering="frame_count")
+    def frames(self, obj):
+        return f"{obj.frame_count}{' + poses' if obj.has_poses else ''}"
+
+    @admin.display(description="status", ordering="status")
+    def state(self, obj):
+        if obj.status in (Scene.Status.QUEUED, Scene.Status.RUNNING):
+            pct = int(obj.progress * 100)
+            return format_html('{} <progress value="{}" max="100"></progress> {}%', obj.get_status_display(),
+                               pct, pct)
+        if obj.status == Scene.Status.FAILED and obj.status_message:
+            return format_html('{} <span title="{}">(why?)</span>', obj.get_status_display(), obj.status_message)
+        return obj.get_status_display()
 
     @admin.action(description="Precompute segmentation, proposals and tracks")
     def precompute(self, request, queryset):
@@ -137,10 +160,17 @@ class SceneAdmin(admin.ModelAdmin):
 
 @admin.register(Frame)
 class FrameAdmin(ReadOnlyAdmin):
-    list_display = ("scene", "index", "frame_id", "point_count", "payload_kb", "timestamp")
+    list_display = ("scene", "index", "frame_id", "point_count", "payload_kb", "timestamp_s")
     list_filter = ("scene__project", "scene")
     search_fields = ("frame_id", "scene__name")
     list_select_related = ("scene",)
+    exclude = ("timestamp",)
+    readonly_fields = ("timestamp_s",)
+
+    @admin.display(description="timestamp (s)", ordering="timestamp")
+    def timestamp_s(self, obj):
+        """Rounded to the microsecond: a float's 0.30000000000000004 reads 0.3."""
+        return "-" if obj.timestamp is None else f"{obj.timestamp:.6f}".rstrip("0").rstrip(".")
 
     @admin.display(description="payload (kB)")
     def payload_kb(self, obj):

@@ -26,6 +26,8 @@ def _zip_response(project: Project, fmt: str, scenes=None) -> HttpResponse:
     response = HttpResponse(blob, content_type="application/zip")
     response["Content-Disposition"] = f'attachment; filename="{slugify(project.name) or "project"}-{fmt}.zip"'
     response["X-Sane-Export"] = f"{summary['frames']} frames, {summary['boxes']} boxes"
+    if summary.get("skipped"):  # the zip's skipped.csv says why
+        response["X-Sane-Export-Skipped"] = ", ".join(s["scene"] for s in summary["skipped"])
     return response
 
 

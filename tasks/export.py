@@ -13,7 +13,10 @@ Layouts written under OUT:
                   link_points, referring to the stored point files when storage is local)
 Scene and frame numbers keep the source's own (``0006``, ``000042``) when they are numbers and
 unique; otherwise they are numbered in order and the CSV maps them back.
-Everything is read and checked before the first file is written.
+Everything is read and checked before the first file is written. A whole-project KITTI export skips the
+scenes KITTI files cannot be written for (no camera calibration) and lists them in the summary's ``skipped``.
+The calib files keep the IMU -> LiDAR transform (``Tr_imu_velo``) when it was imported, so an export put
+beside its velodyne/ and oxts/ re-imports with the same poses.
 """
 
 from __future__ import annotations
@@ -47,7 +50,8 @@ LINK_IOU = 0.3  # a track crosses a task boundary when its boxes overlap this mu
 
 
 def calibration_of(frame: Frame) -> Calibration | None:
-    """Frame.calib JSON {rect_from_velo (16), P2 (12), image_size} -> Calibration."""
+    """Frame.calib JSON {rect_from_velo (16), P2 (12), image_size[, velo_from_imu (16)]} -> Calibration
+    (the IMU -> LiDAR transform, when imported, as ``extra["Tr_imu_velo"]``)."""
     c = frame.calib
     if not c:
         return None
@@ -55,9 +59,12 @@ def calibration_of(frame: Frame) -> Calibration | None:
         rect = np.asarray(c["rect_from_velo"], dtype=np.float64).reshape(4, 4)
         p2 = np.asarray(c["P2"], dtype=np.float64).reshape(3, 4)
         size = tuple(int(v) for v in c.get("image_size") or (1242, 375))
+        extra = {}
+        if c.get("velo_from_imu") is not None:
+            extra["Tr_imu_velo"] = np.asarray(c["velo_from_imu"], dtype=np.float64).reshape(4, 4)
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"frame {frame} has a malformed calibration ({exc})") from None
-    return Calibration(rect, p2, size)
+    return Calibration(rect, p2, size, extra=extra)
 
 
 @dataclass
@@ -168,12 +175,35 @@ def _calib_text(calib: Calibration, tracking: bool) -> str:
     (R_rect is the identity, Tr_velo_cam carries the whole rect_from_velo)."""
     fmt = lambda values: " ".join(f"{float(v):.12e}" for v in np.asarray(values).reshape(-1))  # noqa: E731
     p2, velo = calib.P2, calib.rect_from_velo[:3, :4]
+    imu = calib.extra.get("Tr_imu_velo")  # IMU -> LiDAR, so the export re-imports with its oxts
     if tracking:
         lines = [f"P{k} {fmt(p2)}" for k in range(4)] + [f"R_rect {fmt(np.eye(3))}", f"Tr_velo_cam {fmt(velo)}"]
+        if imu is not None:
+            lines.append(f"Tr_imu_velo {fmt(np.asarray(imu)[:3, :4])}")
     else:
         lines = [f"P{k}: {fmt(p2)}" for k in range(4)] + [f"R0_rect: {fmt(np.eye(3))}",
                                                           f"Tr_velo_to_cam: {fmt(velo)}"]
+        if imu is not None:
+            lines.append(f"Tr_imu_to_velo: {fmt(np.asarray(imu)[:3, :4])}")
     return "\n".join(lines) + "\n"
+
+
+def _kitti_plans(exported: list[SceneLabels], summary: dict, whole_project: bool) -> list:
+    """(scene labels, calibrations) of every scene KITTI files can be written for. A whole-project export
+    skips a scene that cannot be written (no camera calibration, a class name KITTI cannot hold) and lists
+    it under ``summary["skipped"]``; scenes asked for by name must all be written, or nothing is."""
+    plans = []
+    for sl in exported:
+        try:
+            plans.append((sl, _check_kitti(sl)))
+        except InputError as exc:
+            if not whole_project:
+                raise
+            summary["skipped"].append({"scene": sl.scene.name, "scene_id": sl.scene.pk, "reason": str(exc)})
+    if exported and not plans:
+        raise InputError("no scene can be written as KITTI: " + "; ".join(
+            f"{s['scene']}: {s['reason']}" for s in summary["skipped"]))
+    return plans
 
 
 def _csv_text(head, rows) -> str:
@@ -196,9 +226,11 @@ def export_project(project: Project, fmt: str, out_dir, scenes=None, link_points
     out_dir = os.fspath(out_dir)
     exported = _scenes(project, scenes)
     summary = {"project": project.name, "format": fmt, "out": out_dir, "scenes": [], "frames": 0, "boxes": 0,
-               "files": []}
+               "files": [], "skipped": []}
+    if fmt in ("kitti-tracking", "kitti-object"):
+        plans = _kitti_plans(exported, summary, whole_project=scenes is None)
+        exported = [sl for sl, _ in plans]
     if fmt == "kitti-tracking":
-        plans = [(sl, _check_kitti(sl)) for sl in exported]
         names = [sl.scene.name for sl in exported]
         use_names = _numeric_unique(names) and all(len(n) <= 4 for n in names)
         rows = []
@@ -219,7 +251,6 @@ def export_project(project: Project, fmt: str, out_dir, scenes=None, link_points
                                       "boxes": sl.boxes, "frame_numbers": {str(k): v for k, v in number.items()}})
         _write_index(out_dir, "scenes.csv", ["sequence", "scene", "scene_id", "frames", "boxes"], rows, summary)
     elif fmt == "kitti-object":
-        plans = [(sl, _check_kitti(sl)) for sl in exported]
         all_frames = [f for sl, _ in plans for f in sl.frames]
         keep_ids = _numeric_unique(f.frame_id for f in all_frames)
         rows, n = [], 0
@@ -263,6 +294,9 @@ def export_project(project: Project, fmt: str, out_dir, scenes=None, link_points
             summary["files"].append(path)
             summary["scenes"].append({"scene": sl.scene.name, "file": f"{slug}.json", "frames": len(sl.frames),
                                       "boxes": sl.boxes})
+    if summary["skipped"]:  # listed beside the files too, so a zip or a folder says what is missing
+        _write_index(out_dir, "skipped.csv", ["scene", "scene_id", "reason"],
+                     [[s["scene"], s["scene_id"], s["reason"]] for s in summary["skipped"]], summary)
     summary["frames"] = sum(s["frames"] for s in summary["scenes"])
     summary["boxes"] = sum(s["boxes"] for s in summary["scenes"])
     return summary

@@ -38,6 +38,20 @@ def is_complete(task: AnnotationTask) -> bool:
     return sum(s in DONE for s in statuses) >= max(1, task.assignments_wanted) and not any(s in OPEN for s in statuses)
 
 
+def coverage(task: AnnotationTask, assignments=None) -> dict:
+    """How much of the task a report rests on: submitted assignments of those wanted, and whether it is
+    ``partial`` (a reviewer ran QA before every wanted assignment was in)."""
+    submitted = len(qa_assignments(task) if assignments is None else assignments)
+    statuses = list(task.assignments.values_list("status", flat=True))
+    return {"submitted": submitted, "wanted": max(1, task.assignments_wanted),
+            "open": sum(s in OPEN for s in statuses), "partial": not is_complete(task)}
+
+
+def is_partial(report: QAReport | None) -> bool:
+    """A report computed before every wanted assignment was in (reports older than this field are not)."""
+    return bool(report is not None and ((report.data or {}).get("coverage") or {}).get("partial"))
+
+
 def group_of(assignment: Assignment) -> str:
     """Table 1's worker group: skilled staff annotators or crowd workers."""
     return "skilled" if assignment.user_id and not assignment.annotator_id else "crowd"
@@ -133,6 +147,7 @@ def compute(task: AnnotationTask, assignments=None) -> dict:
     data["task"] = {"id": task.pk, "scene": task.scene_id, "scene_name": task.scene.name,
                     "project": task.scene.project_id, "frame_start": task.frame_start,
                     "frame_end": task.frame_end}
+    data["coverage"] = coverage(task, assignments)
     data["box_ids"] = {w: [b.pk for b in rows] for w, rows in boxes.items()}
     data["reference_ids"] = [r.pk for r in refs]
     info = {}

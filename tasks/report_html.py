@@ -19,8 +19,10 @@ from tasks.report_tables import CONSENSUS, TABLE2_MEASURES, pct, secs, setting_n
 BODY_TEMPLATE = "review/_report_body.html"
 DOCUMENT_TEMPLATE = "review/report_document.html"
 
-TABLE1_HEAD = ["Setting", "Time (s)", "Mean IoU (%)", "STD IoU (%)", "Recall (%)", "Scored against", "Objects",
-               "Agreement IoU (%)", "Agreement recall (%)"]
+# "Scored objects" is what the IoU and recall are over (gold objects, or consensus objects where the group
+# had no gold); "Boxes drawn" counts the group's boxes on every frame (the CSV's ``objects``).
+TABLE1_HEAD = ["Setting", "Time (s)", "Mean IoU (%)", "STD IoU (%)", "Recall (%)", "Scored against",
+               "Scored objects", "Boxes drawn", "Agreement IoU (%)", "Agreement recall (%)"]
 WORKERS_HEAD = ["Rank", "Worker", "Group", "Assignments", "Objects", "Time (s)", "Agreement IoU (%)",
                 "Agreement STD (%)", "Agreement recall (%)", "Gold IoU (%)", "Gold STD (%)", "Gold recall (%)",
                 "Trust", "ID switches", "Actions / object", "Simulated"]
@@ -40,6 +42,13 @@ def _with_interval(r: dict, key: str, cell) -> str:
     return value if ci is None else f"{value} [{cell(ci[0])}, {cell(ci[1])}]"
 
 
+def _scored_objects(r: dict) -> str:
+    """How many objects a Table 1 row's IoU and recall are over (those of its basis)."""
+    basis = r.get("basis")
+    n = (r.get(basis) or {}).get("objects") if basis else None
+    return "-" if n is None else str(n)
+
+
 def table2_rows(report: dict) -> list[list[str]]:
     cells = {key: cell for key, _, _, cell in TABLE2_MEASURES}
     return [[r["setting"]] + [_with_interval(r, key, cells[key]) for key, *_ in TABLE2_MEASURES]
@@ -54,7 +63,8 @@ def report_title(report: dict) -> str:
 def report_context(report: dict) -> dict:
     """What the report templates print: a table is ``{"caption", "cls", "head", "rows"}`` of text."""
     table1 = [_cells([r["setting"], secs(r["time_per_object"]), pct(r["mean_iou"]), pct(r["std_iou"]),
-                      pct(r["recall"]), r["basis"] or "-", "-" if r["objects"] is None else r["objects"],
+                      pct(r["recall"]), r["basis"] or "-", _scored_objects(r),
+                      "-" if r["objects"] is None or r["setting"] == CONSENSUS else r["objects"],
                       pct((r.get("agreement") or {}).get("mean_iou")),
                       pct((r.get("agreement") or {}).get("recall_50"))])
               for r in report["table1"]]

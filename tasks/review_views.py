@@ -10,6 +10,7 @@ from __future__ import annotations
 from django.contrib import messages
 from django.contrib.admin.views.decorators import staff_member_required
 from django.core.files.storage import default_storage
+from django.db.models import Count, Q
 from django.http import HttpResponse, HttpResponseBadRequest, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
@@ -64,20 +65,40 @@ def _frame_arg(request, task: AnnotationTask) -> int:
 # --- pages ----------------------------------------------------------------------------------------
 
 
+def qa_state(task: AnnotationTask, report, submitted: int) -> dict:
+    """Where a task stands for the reviewer: submissions in of those wanted, and its QA."""
+    wanted = max(1, task.assignments_wanted)
+    if report is None:
+        state, label = "pending", f"QA pending: {submitted} of {wanted} submitted"
+        if submitted >= wanted:
+            label += " (QA is queued)"
+        else:
+            label += " (QA runs when the last is in; Run QA looks at what is in now)"
+    elif qa.is_partial(report):
+        cov = report.data.get("coverage") or {}
+        state, label = "partial", f"partial QA on {cov.get('submitted', '?')} of {cov.get('wanted', wanted)} submitted"
+        if submitted > int(cov.get("submitted") or 0):
+            label += f" ({submitted} in now: run QA again)"
+    else:
+        state, label = "report", "QA report"
+    return {"state": state, "label": label, "submitted": submitted, "wanted": wanted}
+
+
 @staff_member_required
 def index(request):
+    """Every task with a submission or a QA report, project by project, with its state."""
     projects = []
     for project in Project.objects.order_by("name"):
         rows = []
-        tasks = AnnotationTask.objects.filter(scene__project=project).select_related("scene").order_by(
-            "scene__name", "frame_start")
+        tasks = (AnnotationTask.objects.filter(scene__project=project).select_related("scene")
+                 .annotate(submitted=Count("assignments", filter=Q(assignments__status__in=qa.DONE)),
+                           reports=Count("qa_reports"))
+                 .filter(Q(submitted__gt=0) | Q(reports__gt=0)).order_by("scene__name", "frame_start"))
         for task in tasks:
             report = qa.latest_report(task)
-            complete = qa.is_complete(task)
-            if report is None and not complete:
-                continue
             clusters = (report.data.get("clusters", []) if report else [])
-            rows.append({"task": task, "report": report, "complete": complete, "clusters": len(clusters),
+            rows.append({"task": task, "report": report, "complete": qa.is_complete(task),
+                         "qa": qa_state(task, report, task.submitted), "clusters": len(clusters),
                          "majority": sum(bool(c.get("in_result")) for c in clusters),
                          "accepted": report.boxes.filter(accepted=True).count() if report else 0,
                          "consensus_gold": (report.data.get("consensus_gold") or {}) if report else {}})
@@ -127,6 +148,13 @@ def _worker_rows(report, task: AnnotationTask) -> list[dict]:
     return out
 
 
+def _submissions(task: AnnotationTask) -> list[dict]:
+    """The task's assignments as the reviewer sees them before (or besides) a QA report."""
+    return [{"label": qa.worker_label(a), "status": a.get_status_display(), "submitted_at": a.submitted_at,
+             "boxes": a.boxes.filter(deleted=False).count()}
+            for a in task.assignments.select_related("annotator", "user").order_by("pk")]
+
+
 def _cluster_info(report) -> list[dict]:
     return report.data.get("clusters", []) if report else []
 
@@ -153,6 +181,7 @@ def task_review(request, pk: int):
             info = clusters[cb.cluster] if 0 <= cb.cluster < len(clusters) else {}
             members = {m["worker"]: m["iou"] for m in info.get("members", [])}
             boxes.append({"row": cb, "in_result": info.get("in_result", False),
+                          "weighted": info.get("weighted_agreement"),
                           "members": [{"label": labels.get(w["key"], w["key"]), "colour": w["colour"],
                                        "iou": members.get(w["key"])} for w in workers],
                           "geometry": [(f, getattr(cb, f)) for f in GEOMETRY]})
@@ -161,6 +190,8 @@ def task_review(request, pk: int):
         "boxes": boxes, "ontology": task.scene.project.ontology or [],
         "accepted": report.boxes.filter(accepted=True).count() if report else 0,
         "complete": qa.is_complete(task), "review": (report.data.get("review") if report else None),
+        "qa": qa_state(task, report, len(qa.qa_assignments(task))),
+        "submissions": _submissions(task),
         "prev": index - 1 if index > task.frame_start else None,
         "next": index + 1 if index < task.frame_end else None,
         "data_url": reverse("review:frame_data", args=[task.pk, index]),

@@ -66,8 +66,9 @@ class PublishForm(forms.Form):
 
 @admin.register(Publication)
 class PublicationAdmin(ReadOnly):
-    list_display = ("task", "backend", "sandbox", "status", "external_id", "reward", "max_assignments",
-                    "assignment_count", "cost", "published_at", "expires_at", "link")
+    # the start link second, so it is on screen; backend + sandbox and assignments in / wanted share a column
+    list_display = ("task", "link", "where", "status", "external_id", "reward", "assignment_count", "cost",
+                    "published_at")
     list_filter = ("backend", "sandbox", "status", "task__scene__project")
     search_fields = ("external_id", "slug", "task__scene__name")
     list_select_related = ("task__scene",)
@@ -82,13 +83,17 @@ class PublicationAdmin(ReadOnly):
     def cost(self, obj):
         return _dollars(obj.cost_cents())
 
-    @admin.display(description="assignments")
+    @admin.display(description="assignments (in / wanted)")
     def assignment_count(self, obj):
-        return obj.crowd_assignments.count()
+        return f"{obj.crowd_assignments.count()} / {obj.max_assignments}"
 
-    @admin.display(description="start page")
+    @admin.display(description="backend", ordering="backend")
+    def where(self, obj):
+        return f"{obj.backend} sandbox" if obj.sandbox else obj.backend
+
+    @admin.display(description="start link")
     def link(self, obj):
-        return format_html('<a href="{}">open</a>', obj.start_url) if obj.start_url else "-"
+        return format_html('<a href="{}" title="{}">open</a>', obj.start_url, obj.start_url) if obj.start_url else "-"
 
     @admin.action(description="Sync assignments from the backend")
     def sync_now(self, request, queryset):

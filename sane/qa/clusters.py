@@ -4,7 +4,9 @@ Every pair of workers is matched frame by frame; matched pairs are merged greedi
 first, never putting two boxes of one worker in one cluster. Greedy on all pairs (not worker after
 worker) makes the result independent of the order workers are listed in, so an outlier listed
 first cannot split everybody else's cluster. Clusters of different frames are then linked into
-consensus tracks by the workers' own track ids, the links most workers agree on first.
+consensus tracks by the workers' own track ids, the links most workers agree on first; a track keeps
+the id its workers gave it where they agree. A cluster is in the result when the workers who drew it
+hold more than ``min_agreement`` of the task's trust (a share of heads when nobody has any trust).
 """
 
 from __future__ import annotations
@@ -91,11 +93,11 @@ def cluster_frame(frame, workers, anns, trust, params) -> list[Cluster]:
         box = consensus_box(boxes, weights)
         ious = bev_iou_paired(boxes, np.repeat(box[None], len(items), axis=0))
         share = len(members) / len(workers)
+        weighted = (sum(trust[w] for w, _ in members) / total_trust) if total_trust > 0 else share
         clusters.append(Cluster(
             frame=frame, box=box, class_name=_vote([a.class_name for a in items], weights),
-            members=members, member_ious=ious, agreement=share,
-            weighted_agreement=(sum(trust[w] for w, _ in members) / total_trust) if total_trust > 0 else share,
-            in_result=share > params.min_agreement,
+            members=members, member_ious=ious, agreement=share, weighted_agreement=weighted,
+            in_result=weighted > params.min_agreement,  # trust decides membership, as it decides the shape
         ))
     clusters.sort(key=lambda c: (float(c.box[0]), float(c.box[1])))
     return clusters
@@ -125,6 +127,41 @@ def link_tracks(clusters: list[Cluster], workers, anns, trust) -> None:
     for (ci, cj), _ in sorted(weight.items(), key=lambda kv: (-kv[1], kv[0])):
         groups.union(ci, cj)
     tracks = sorted(groups.groups(), key=lambda g: min((sort_key(clusters[i].frame), i) for i in g))
-    for tid, g in enumerate(tracks):
+    ids = _track_ids(tracks, clusters, anns, trust)
+    for g, tid in zip(tracks, ids):
         for ci in g:
             clusters[ci].track_id = tid
+
+
+def _track_ids(tracks, clusters, anns, trust) -> list[int]:
+    """One id per consensus track: the workers' own id where it holds more than half of the track's
+    boxes by trust (so a Van every worker calls 0 stays 0), first come first served; other tracks get
+    the smallest ids no kept track has."""
+    agreed: list[int | None] = []
+    for g in tracks:
+        tally: dict = {}
+        total = 0.0
+        for ci in g:
+            for w, i in clusters[ci].members:
+                weight = max(trust[w], MIN_WEIGHT)
+                total += weight
+                tid = anns[w]["items"][i].track_id
+                if tid >= 0:
+                    tally[tid] = tally.get(tid, 0.0) + weight
+        best = min(tally, key=lambda t: (-tally[t], t)) if tally else None
+        agreed.append(best if best is not None and tally[best] > 0.5 * total else None)
+    out: list[int | None] = []
+    taken: set = set()
+    for tid in agreed:
+        keep = tid is not None and tid not in taken
+        out.append(tid if keep else None)
+        if keep:
+            taken.add(tid)
+    fresh = 0
+    for n, tid in enumerate(out):
+        if tid is None:
+            while fresh in taken:
+                fresh += 1
+            out[n] = fresh
+            taken.add(fresh)
+    return [int(t) for t in out]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sane.qa.confidence import score_confidence
 from sane.qa.matching import match_boxes, summary_with_ious
 from sane.qa.parse import annotations, indexed
 from sane.qa.records import Annotation, QAResult, sort_key
@@ -49,8 +50,9 @@ def score_gold(result: QAResult, anns: dict, reference, gold_frames=None) -> Non
     result.gold_frames = gold
     for w in result.workers:
         ious, inst = score_against(anns[w], gold, targets, params.score_iou)
-        result.gold[w] = summary_with_ious(ious)
+        result.gold[w] = {**summary_with_ious(ious), "confidence": score_confidence(ious)}
         result.gold_tracks[w] = track_consistency(inst)
     cons_items = [Annotation(c.frame, c.track_id, c.class_name, c.box) for c in result.clusters if c.in_result]
     ious, inst = score_against(indexed(cons_items), gold, targets, params.score_iou)
-    result.consensus_gold = {**summary_with_ious(ious), "tracks": track_consistency(inst)}
+    result.consensus_gold = {**summary_with_ious(ious), "tracks": track_consistency(inst),
+                             "confidence": score_confidence(ious)}

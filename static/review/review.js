@@ -12,6 +12,18 @@ import { decodePayload } from "../common/payload.js";
 const root = document.getElementById("review-viewer");
 const bev = document.getElementById("review-bev");
 const ctx = bev.getContext("2d");
+// The frame view gives up width (down to 560 px) so the box and worker tables keep about 600 px beside
+// it at 1440 px; the canvas keeps one canvas pixel per CSS pixel (its drawing buffer is resized, not scaled).
+const PANEL_PX = 600, VIEW_MIN_PX = 560, VIEW_MAX_PX = 900;
+function fitLayout() {
+  const main = document.querySelector("main");
+  const pad = main ? parseFloat(getComputedStyle(main).paddingLeft) + parseFloat(getComputedStyle(main).paddingRight) : 0;
+  const width = Math.round(Math.max(VIEW_MIN_PX, Math.min(VIEW_MAX_PX, window.innerWidth - pad - 24 - PANEL_PX - 16)));
+  if (bev.width !== width) bev.width = width;
+  document.documentElement.style.setProperty("--review-view-w", `${width}px`);
+}
+fitLayout();
+document.getElementById("consensus-table")?.classList.add("js"); // fix rows show for the selected box only
 const state = { points: null, data: null, view: { cx: 0, cy: 0, scale: 8 }, selected: null, edit: null };
 const EDIT_COLOUR = "#ffb020";
 const HANDLE_PX = 9; // how near the heading handle a press must be to turn the box
@@ -112,7 +124,9 @@ function select(id) {
   document.querySelectorAll("#consensus-table tr[data-box-id]").forEach((tr) => {
     const on = Number(tr.dataset.boxId) === id;
     tr.classList.toggle("selected", on);
-    if (on) { tr.querySelector("details")?.setAttribute("open", ""); showRow(tr); }
+    const fix = document.querySelector(`#consensus-table tr.fix-row[data-fix-for="${tr.dataset.boxId}"]`);
+    fix?.classList.toggle("shown", on);
+    if (on) { fix?.querySelector("details")?.setAttribute("open", ""); showRow(tr); }
   });
   root.dataset.selected = id ?? "";
   drawBev(); draw3d();
@@ -145,6 +159,7 @@ function setDraft(box, className = null) {
   const form = fixForm(c.id);
   if (form) {
     form.closest("details")?.setAttribute("open", "");
+    form.closest("tr.fix-row")?.classList.add("shown");
     GEOMETRY.forEach((name, k) => { field(form, name).value = edit.box[k].toFixed(4); });
     if (className && [...field(form, "class_name").options].some((o) => o.value === className)) {
       field(form, "class_name").value = className;

@@ -23,7 +23,7 @@ from django.core.files.storage import default_storage
 from django.db import transaction
 
 from sane.errors import InputError
-from sane.io import ReadLimits, load_dataset
+from sane.io import ReadLimits, load_dataset, velo_from_imu
 from sane.io.json_scene import inside_folder
 from sane.payload import encode_payload
 from sane.scene import Scene as EngineScene
@@ -70,10 +70,17 @@ def _check_json_sources(scene: EngineScene) -> None:
 
 
 def calib_to_json(calib) -> dict | None:
+    """Frame.calib: camera 2 (rect_from_velo, P2, image_size) and, when the source has it, the IMU -> LiDAR
+    transform (``velo_from_imu``, 16 numbers) that an export writes back as ``Tr_imu_velo`` for the oxts."""
     if calib is None:
         return None
-    return {"rect_from_velo": np.asarray(calib.rect_from_velo).reshape(-1).tolist(),
-            "P2": np.asarray(calib.P2).reshape(-1).tolist(), "image_size": list(calib.image_size)}
+    out = {"rect_from_velo": np.asarray(calib.rect_from_velo).reshape(-1).tolist(),
+           "P2": np.asarray(calib.P2).reshape(-1).tolist(), "image_size": list(calib.image_size)}
+    try:
+        out["velo_from_imu"] = np.asarray(velo_from_imu(calib), dtype=np.float64).reshape(-1).tolist()
+    except InputError:
+        pass  # no IMU calibration in the source: nothing to keep
+    return out
 
 
 def _frame_digest(frame, points: np.ndarray) -> bytes:

@@ -22,36 +22,56 @@ log = logging.getLogger(__name__)
 
 
 def run_task_qa(task_id: int) -> dict:
-    """Compute and store the task's QA report unless the same one exists; returns a summary."""
+    """Compute and store the task's QA report unless the same one exists; returns a summary.
+
+    Run before every wanted assignment is in (a reviewer's "Run QA" on what is in), the report is
+    ``partial`` (``tasks.qa.coverage``): the review page shows it, but it writes no scores on the
+    assignments, leaves the task's status and is not announced, so no trust moves and no pay is
+    decided on part of the crowd. When the last assignment is in, QA runs again (``tasks.qa_jobs``);
+    if the submissions are the same, the partial report becomes the task's report then.
+    """
     task = AnnotationTask.objects.select_related("scene__project").get(pk=task_id)
     assignments = qa.qa_assignments(task)
     if not assignments:
         return {"task": task_id, "skipped": True, "reason": "no submitted assignment"}
     computed = qa.compute(task, assignments)
     key = computed["key"]
+    partial = bool(computed["data"]["coverage"]["partial"])
     existing = QAReport.objects.filter(task=task, key=key).first()
-    if existing:
+    if existing and not (qa.is_partial(existing) and not partial):
         return {"task": task_id, "report": existing.pk, "skipped": True}
     result, data = computed["result"], computed["data"]
     frames = {f.index: f for f in Frame.objects.filter(scene_id=task.scene_id, index__gte=task.frame_start,
                                                        index__lte=task.frame_end)}
     try:
         with transaction.atomic():
-            report = QAReport.objects.create(task=task, key=key, data=data)
-            ConsensusBox.objects.bulk_create([
-                ConsensusBox(report=report, frame=frames[c.frame], cluster=i, track_id=c.track_id,
-                             class_name=c.class_name, agreement=c.agreement,
-                             source=ConsensusBox.Source.CONSENSUS, accepted=False,
-                             **ConsensusBox.geometry_kwargs(c.box))
-                for i, c in enumerate(result.clusters)
-            ])
-            for a in assignments:
-                Assignment.objects.filter(pk=a.pk).update(**qa.scores_of(result, qa.worker_key(a)))
-            if task.status in (AnnotationTask.Status.DRAFT, AnnotationTask.Status.PUBLISHED):
-                AnnotationTask.objects.filter(pk=task.pk).update(status=AnnotationTask.Status.COMPLETE)
+            if existing:  # the same submissions, now the whole task: the report stands, its effects follow
+                report = existing
+                report.data = {**(report.data or {}), "coverage": data["coverage"]}
+                QAReport.objects.filter(pk=report.pk).update(data=report.data)
+            else:
+                report = QAReport.objects.create(task=task, key=key, data=data)
+                ConsensusBox.objects.bulk_create([
+                    ConsensusBox(report=report, frame=frames[c.frame], cluster=i, track_id=c.track_id,
+                                 class_name=c.class_name, agreement=c.agreement,
+                                 source=ConsensusBox.Source.CONSENSUS, accepted=False,
+                                 **ConsensusBox.geometry_kwargs(c.box))
+                    for i, c in enumerate(result.clusters)
+                ])
+            if not partial:
+                for a in assignments:
+                    Assignment.objects.filter(pk=a.pk).update(**qa.scores_of(result, qa.worker_key(a)))
+                if task.status in (AnnotationTask.Status.DRAFT, AnnotationTask.Status.PUBLISHED):
+                    AnnotationTask.objects.filter(pk=task.pk).update(status=AnnotationTask.Status.COMPLETE)
     except IntegrityError:  # the same report was stored by a concurrent run: nothing to add
         report = QAReport.objects.get(task=task, key=key)
         return {"task": task_id, "report": report.pk, "skipped": True}
+    if partial:
+        cov = data["coverage"]
+        return {"task": task_id, "report": report.pk, "clusters": len(result.clusters),
+                "result_boxes": len(result.result_clusters()), "partial": True,
+                "reason": f"QA on {cov['submitted']} of {cov['wanted']} wanted assignment(s): a partial report "
+                          "(no scores, trust or pay until the last one is in)"}
     out = {"task": task_id, "report": report.pk, "clusters": len(result.clusters),
            "result_boxes": len(result.result_clusters())}
     announced = {}
@@ -80,15 +100,17 @@ def _review_note(report: QAReport, user, what: str) -> None:
 
 
 def accept_boxes(report: QAReport, ids=None, min_agreement: float | None = None, user=None) -> int:
-    """Accept consensus boxes: the given ids, or every box with agreement above ``min_agreement``
-    (default: the report's own threshold, i.e. the boxes the QA module put in its result)."""
+    """Accept consensus boxes: the given ids, or every box with agreement (a share of workers) above
+    ``min_agreement``, or by default the boxes the QA module put in its result (``in_result``: the
+    trust-weighted majority)."""
     rows = report.boxes.all()
     if ids is not None:
         rows = rows.filter(pk__in=list(ids))
+    elif min_agreement is None:
+        clusters = report.data.get("clusters") or []
+        rows = rows.filter(cluster__in=[c.get("cluster", i) for i, c in enumerate(clusters) if c.get("in_result")])
     else:
-        threshold = report.data.get("params", {}).get("min_agreement", qa.QA_PARAMS.min_agreement) \
-            if min_agreement is None else min_agreement
-        rows = rows.filter(agreement__gt=threshold)
+        rows = rows.filter(agreement__gt=min_agreement)
     n = rows.update(accepted=True)
     _review_note(report, user, f"accepted {n} box(es)")
     return n

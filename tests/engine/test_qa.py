@@ -117,7 +117,8 @@ def test_worker_order_does_not_change_the_consensus():
 def test_trust_weights_the_consensus():
     a, b = shifted(CAR, 0.0, 0.0), shifted(CAR, 0.3, 0.0)
     res = aggregate({"a": [(0, 1, "Car", a)], "b": [(0, 1, "Car", b)]}, trust={"a": 0.9, "b": 0.1})
-    assert res.clusters[0].box[0] == pytest.approx(a[0])
+    # two boxes are combined by their trust-weighted mean (issue 17), not one of them taken whole
+    assert res.clusters[0].box[0] == pytest.approx(a[0] + 0.1 * 0.3)
     assert res.clusters[0].weighted_agreement == pytest.approx(1.0)
     res = aggregate({"a": [(0, 1, "Car", a)], "b": [(0, 1, "Car", b)]})
     assert res.clusters[0].box[0] == pytest.approx(a[0] + 0.15)

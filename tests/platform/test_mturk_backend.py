@@ -146,6 +146,31 @@ def test_retried_publish_reuses_the_token_and_finds_the_hit(stubbed, crowd_setti
     assert {p["UniqueRequestToken"] for p in sent} == {pub.request_token} and len(sent) == 4
 
 
+def test_retry_after_a_failed_publish_sends_the_current_site_url(stubbed, settings):
+    """The first try ran with a wrong SANE_SITE_URL (refused before any call); once it is corrected,
+    the retry sends (and stores) the corrected address, with the same slug and request token."""
+    client, stub = stubbed
+    settings.SITE_URL = "http://127.0.0.1:8000"
+    task = make_task()
+    with pytest.raises(CrowdConfigError, match="SANE_SITE_URL"):
+        publish_task(task, backend(client))
+    first = Publication.objects.get()
+    assert first.status == Publication.Status.FAILED and first.start_url.startswith("http://127.0.0.1:8000/")
+    settings.SITE_URL = SITE
+    sent = capture(client, "CreateHIT")
+    stub.add_response("list_hits", {"NumResults": 0, "HITs": []}, expected_params={"MaxResults": 100})
+    stub.add_response("create_hit", {"HIT": hit(annotation=f"sane:{first.slug}")}, expected_params={
+        "MaxAssignments": ANY, "AutoApprovalDelayInSeconds": ANY, "LifetimeInSeconds": ANY,
+        "AssignmentDurationInSeconds": ANY, "Reward": ANY, "Title": ANY, "Keywords": ANY, "Description": ANY,
+        "Question": ANY, "RequesterAnnotation": ANY, "UniqueRequestToken": ANY, "QualificationRequirements": ANY})
+    pub = publish_task(task, backend(client))
+    assert pub.status == Publication.Status.PUBLISHED and pub.slug == first.slug
+    assert pub.start_url == f"{SITE}/crowd/mturk/{first.slug}/"
+    assert f"<ExternalURL>{pub.start_url}</ExternalURL>" in sent[0]["Question"]
+    assert "127.0.0.1" not in sent[0]["Question"] and sent[0]["UniqueRequestToken"] == first.request_token
+    assert Publication.objects.get().start_url == pub.start_url
+
+
 def spec(**kw) -> PublishSpec:
     base = dict(title="Boxes", description="Draw boxes", keywords="", reward_cents=50, max_assignments=2,
                 assignment_duration_s=3600, lifetime_s=86400, auto_approval_delay_s=86400,

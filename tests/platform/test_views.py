@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import io
+import tomllib
+from pathlib import Path
+
 import pytest
 from django.contrib.staticfiles import finders
 from django.core.management import call_command
+
+from tasks.models import Assignment
+from tests.platform.fixtures import media_dir  # noqa: F401
 
 pytestmark = pytest.mark.django_db
 
@@ -48,3 +55,24 @@ def test_bootstrap_admin_prints_password_and_can_log_in(client, capsys):
     assert client.login(username="boss", password=password)
     call_command("bootstrap_admin", "--username", "boss", "--password", "s3cret-pass-123")
     assert client.login(username="boss", password="s3cret-pass-123")
+
+
+def test_home_links_review_and_the_demo_task(client, admin_user, media_dir):
+    assert "/review/" in client.get("/").content.decode()
+    assert "Demo task" not in client.get("/").content.decode()  # no demo loaded: no dead link
+    call_command("demo_setup", frames=2, stdout=io.StringIO())
+    assignment = Assignment.objects.get(user=admin_user)
+    html = client.get("/").content.decode()
+    assert f'href="/annotate/assignment/{assignment.pk}/"' in html
+
+
+def test_favicon_answers_with_an_icon(client):
+    res = client.get("/favicon.ico")
+    assert res.status_code == 200 and res["Content-Type"] == "image/x-icon"
+    body = b"".join(res) if res.streaming else res.content
+    assert body[:4] == b"\x00\x00\x01\x00" and b"PNG" in body[:40]  # an ICO holding a PNG
+
+
+def test_pyproject_license_is_an_spdx_string():
+    data = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    assert data["project"]["license"] == "Apache-2.0"

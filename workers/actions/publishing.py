@@ -138,7 +138,10 @@ def _record_attempt(task: AnnotationTask, backend: CrowdBackend, policy: CrowdPo
         earlier = pub.attempts > 0
         pub.attempts += 1
         pub.status = Publication.Status.PENDING
-        pub.save(update_fields=["attempts", "status"])
+        # a retry sends today's address (SANE_SITE_URL may have been corrected since the failed try);
+        # the slug and the request token stay, so a HIT that did land is still found, never doubled
+        pub.start_url = start_url(backend.name, pub.slug)
+        pub.save(update_fields=["attempts", "status", "start_url"])
     return pub, earlier
 
 

@@ -22,6 +22,8 @@ def apply_trust(report: QAReport) -> dict:
     Returns {"before": {assignment key: trust}, "after": {...}, "applied": [assignment ids]}.
     """
     data = report.data or {}
+    if (data.get("coverage") or {}).get("partial"):  # a reviewer's early look: part of the crowd, no evidence
+        return {"before": {}, "after": {}, "applied": [], "partial": True}
     keys = [k for k in (data.get("assignments") or {}) if str(k).isdigit()]
     gold, agreement = data.get("gold") or {}, data.get("agreement") or {}
     before, after, applied = {}, {}, []

@@ -35,10 +35,21 @@ class Command(BaseCommand):
                          stdout=self.stdout, stderr=self.stderr)
         made = sum(len(create_tasks_for_scene(scene)) for scene in project_row.scenes.all())
         self.stdout.write(f"demo project {project!r}: {project_row.scenes.count()} scene(s), {made} new task(s)")
-        staff = get_user_model().objects.filter(is_superuser=True).order_by("pk").first()
-        task = AnnotationTask.objects.filter(scene__project=project_row).order_by("pk").first()
-        if staff and task:
-            assignment = Assignment.objects.filter(task=task, user=staff).first() or Assignment.objects.create(
-                task=task, user=staff, tool_config=configuration_for(task, user=staff))
-            self.stdout.write(f"annotate as {staff.username}: {settings.SITE_URL}"
-                              f"{reverse('tasks:annotate-staff', args=[assignment.pk])}")
+        link = staff_annotation_link(project_row, create=True)
+        if link:
+            self.stdout.write(f"annotate as {link[0]}: {link[1]}")
+
+
+def staff_annotation_link(project_row: Project, create: bool = False) -> tuple[str, str] | None:
+    """(username, URL) of the first superuser's assignment on the project's first task; with ``create``
+    the assignment is made when missing (else None is returned)."""
+    staff = get_user_model().objects.filter(is_superuser=True).order_by("pk").first()
+    task = AnnotationTask.objects.filter(scene__project=project_row).order_by("pk").first()
+    if not (staff and task):
+        return None
+    assignment = Assignment.objects.filter(task=task, user=staff).first()
+    if assignment is None:
+        if not create:
+            return None
+        assignment = Assignment.objects.create(task=task, user=staff, tool_config=configuration_for(task, user=staff))
+    return staff.get_username(), f"{settings.SITE_URL}{reverse('tasks:annotate-staff', args=[assignment.pk])}"

@@ -42,4 +42,8 @@ class Command(BaseCommand):
             self.stderr.write("nothing to export: no task has accepted labels yet (review the QA consensus first)")
         for s in summary["scenes"]:
             self.stderr.write(f"{s['scene']}: {s['frames']} frame(s), {s['boxes']} box(es)")
-        self.stdout.write(json.dumps({k: summary[k] for k in ("project", "format", "out", "frames", "boxes")}))
+        for s in summary["skipped"]:
+            self.stderr.write(f"skipped {s['scene']}: {s['reason']}")
+        out = {k: summary[k] for k in ("project", "format", "out", "frames", "boxes")}
+        out["skipped"] = [s["scene"] for s in summary["skipped"]]
+        self.stdout.write(json.dumps(out))
