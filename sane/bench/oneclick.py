@@ -195,8 +195,9 @@ def pooled_summary(runs: list[dict]) -> dict:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--data", required=True, nargs="+",
-                        help="a data folder (any supported layout); with several, the output adds "
+    parser.add_argument("--data", required=True, nargs="+", action="extend",
+                        help="a data folder (any supported layout), repeatable (``--data A --data B``) or several "
+                             "after one flag; with several, the output adds "
                              "``folders`` (each folder's result) and ``pooled`` (all objects together)")
     parser.add_argument("--min-points", type=int, default=20,
                         help="score reference boxes with at least this many points (default 20)")

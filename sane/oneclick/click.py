@@ -268,13 +268,16 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict,
     person_sized = top <= 2.3 and max(rect.extent) <= 3.0
     people = ("Pedestrian",) if known else ("Pedestrian", "Cyclist", "Car")
     if prm.split_people and cls in people and person_sized:
-        before = cluster.size
+        group = cluster
         cluster = _split_people(ctx, cluster, click)
         # heads that touch: the group's height profile parts them (not in the pieces of a cut
         # oversize cluster: those are fragments of something bigger, such as cars in a row)
-        if cluster.size == before and rounds == 0:
+        if cluster.size == group.size and rounds == 0:
             cluster = cluster[split_people_profile(ctx.vox_centres[cluster, :2], ctx.vox_hag[cluster], click)]
-        diag["people_split"] = bool(cluster.size < before)
+        # a handful of points shows no heads: the "people" of a sparse far fragment are noise
+        if cluster.size < group.size and _n_points(ctx, cluster) < prm.snap_min_points:
+            cluster = group
+        diag["people_split"] = bool(cluster.size < group.size)
     diag["_cut"] = np.setdiff1d(whole, cluster)
     return cluster
 

@@ -238,7 +238,8 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
         max_need = max(max(pr.length, pr.width) for _, pr in candidates) - float(rect.extent.min())
         # a side is seen by its panels, below the windows; roof and bonnet reach every side
         panels = body[ground.height_above(body) <= params.face_max_height * obj_height, :2]
-        allowance = Allowance(rect, ground, visibility, obj_height, max(max_need, 0.0), panels, params)
+        solid = all(c in VEHICLE_CLASSES for c, _ in candidates) and not user_size
+        allowance = Allowance(rect, ground, visibility, obj_height, max(max_need, 0.0), panels, params, solid)
         bias = params.vehicle_class_bias
         for cls, pr in candidates:
             h_cost = _height_cost(obj_height, pr) + bias.get(cls, 0.0) if len(candidates) > 1 else 0.0
@@ -256,7 +257,7 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
         reach = (rect.theta, r_lo, r_hi)
         # the heading was chosen on what the scanner allows; only now the floor (it would make
         # every heading look plausible)
-        lo, hi = floor_to_min(lo, hi, length_axis, prior)
+        lo, hi = floor_to_min(lo, hi, length_axis, prior, allowance.near)
         diag["grown"] = [float(g) for g in grown]
     else:
         if yaw_hint is not None:

@@ -159,8 +159,16 @@ class OneClickParams:
     traffic side; off, every box faces the sensor's +x half (the old behaviour)."""
     heading_end_points: int = 3
     """Points an end third of the box needs for its top height to count."""
+    heading_column: float = 0.5
+    """Window (m, along the length) of the skyline that, with the 90th percentile of the heights,
+    makes an end third's top (see ``heading.end_heights``): several scan columns even far away,
+    two windows along a bonnet. 0: the percentile alone (round 1)."""
     heading_min_step: float = 0.1
     """Metres the two end thirds' tops must differ by to tell the front."""
+    heading_bonnet_drop: float = 0.3
+    """With one end third seen beside the middle one (the other hidden), that end is the front
+    when its top lies this far (m) below the middle's: a bonnet sits 0.5-0.6 m under the roof, a
+    boot lid's third reaches up the rear window. 0 turns the cue off."""
     traffic_side: str = "none"
     """``right`` or ``left``-hand traffic, or ``none``: with no profile, a vehicle beside the
     sensor's lane on the oncoming side faces the sensor (-x), any other drives its way (+x)."""
@@ -192,6 +200,20 @@ class OneClickParams:
     face_max_height: float = 0.6
     """Share of the object's height below which its side panels lie: a side is seen by its panels,
     below the windows; roof and bonnet reach every side."""
+    near_face_tol: float = 0.3
+    """Metres from the side facing the sensor within which the low body's points show that side
+    as the near face (``sight.near_face``): a box never grows toward the sensor past it."""
+    shadow_free_share: float = 0.5
+    """Behind a seen near face (in its shadow) the growth stops only where more than this share
+    of the samples across the side see through: beams pass a rounded flank and a narrow
+    fragment's edge, and through windows; elsewhere any one of them stops it."""
+    shadow_side_max: float = 1.0
+    """... when the object is seen end-on: no side along that axis shows over this length (m);
+    a seen side's end is evidence, and there any sample seen through stops the growth."""
+    near_face_min_points: int = 3
+    """Low-body points that side needs ..."""
+    near_face_share: float = 0.1
+    """... and the share of the low body's points."""
     face_min_share: float = 0.9
     """A seen side ends the object only when it is at least this share of the class's smallest
     member: a shorter one may be a fragment, or a side seen at a grazing angle."""

@@ -5,6 +5,13 @@ narrow. Each side the rectangle has to grow is checked along the lines of sight:
 into space the scanner could not see (behind the object itself, or behind something nearer), and
 stops where the beams went through (a fully seen short car is not stretched). The far side grows
 first, so the seen side stays where it was observed.
+
+A vehicle's near face (the side the sensor lies beyond, reached by its low body: the beams
+stopped there) never moves toward the sensor, neither while growing nor when a box below the
+class's smallest size is floored: the unseen part lies behind what was seen. A vehicle seen
+end-on (its near face, no side along that axis) hides what lies behind that face, so there the
+growth stops only where most samples across it see through: single beams pass a narrow
+fragment's edge, a rounded flank, a window (``OneClickParams.shadow_free_share``).
 """
 
 from __future__ import annotations
@@ -36,12 +43,48 @@ def seen_face(rect: RectFit, k: int, xy: np.ndarray, params: OneClickParams):
     return None
 
 
+def near_face(rect: RectFit, k: int, xy: np.ndarray, params: OneClickParams) -> int:
+    """The side of axis ``k`` (+1: ``hi``, -1: ``lo``) that the scanner saw as the object's near
+    face, or 0. The sensor lies beyond that side, and the object's low body (``xy``: the side
+    panels, below the windows) reaches it: the beams stopped there, so the object lies behind it
+    and never in front of it. A side reached only by high points (a car seen over a nearer one)
+    is no face: the object may go on toward the sensor under the occluder's shadow."""
+    if 0.0 < rect.lo[k]:
+        sign, edge = -1, rect.lo[k]
+    elif 0.0 > rect.hi[k]:
+        sign, edge = 1, rect.hi[k]
+    else:
+        return 0  # the sensor looks at that axis from the side: both ends may be hidden
+    if xy.shape[0] == 0:
+        return 0
+    d = np.abs(xy @ rect.axes[k] - edge)
+    on = int(np.count_nonzero(d <= params.near_face_tol))
+    return sign if on >= max(params.near_face_min_points, params.near_face_share * xy.shape[0]) else 0
+
+
+def side_spread(rect: RectFit, k: int, near_other: int, xy: np.ndarray, params: OneClickParams) -> float:
+    """How far (m) along axis ``k`` the low body shows the near side parallel to ``k`` (the
+    side of the other axis named by ``near_other``, see ``near_face``); 0 when there is none."""
+    if near_other == 0 or xy.shape[0] == 0:
+        return 0.0
+    m = 1 - k
+    edge = rect.hi[m] if near_other > 0 else rect.lo[m]
+    proj = xy @ rect.axes.T
+    on = np.abs(proj[:, m] - edge) <= params.near_face_tol
+    if np.count_nonzero(on) < 2:
+        return 0.0
+    lo, hi = np.percentile(proj[on, k], [5, 95])
+    return float(hi - lo)
+
+
 def side_allowance(rect: RectFit, k: int, sign: int, need: float, ground: GroundModel,
                    visibility: RangeImage | None, heights: tuple[float, ...], params: OneClickParams,
-                   face: float | None = None) -> float:
+                   face: float | None = None, share: float = 0.0) -> float:
     """How far (m, <= need) side ``sign`` of axis ``k`` may move out before the scanner saw
     through the space it would take. ``face``: the lateral position of a seen side along ``k``,
-    whose continuation (just outside it) is then probed too: a seen side ends where it ends."""
+    whose continuation (just outside it) is then probed too: a seen side ends where it ends.
+    ``share``: the growth stops where more than this share of the samples across the side see
+    through (0: any one of them); the probe outside a seen side counts alone."""
     if need <= 0:
         return 0.0
     if visibility is None:
@@ -72,7 +115,11 @@ def side_allowance(rect: RectFit, k: int, sign: int, need: float, ground: Ground
         drop = np.maximum(-g - h, 1e-3)  # the beam's height above the road at the sample
         road_hit = rng * np.maximum(-g, 1e-3) / drop
         free &= (state == FREE) | ((state == UNKNOWN) & (road_hit > params.dark_range))
-    blocked = free.reshape(steps.size, lateral.size).any(axis=1)  # a beam went through: nothing there
+    free = free.reshape(steps.size, lateral.size)
+    n_in = len(params.sight_lateral)
+    blocked = free[:, :n_in].mean(axis=1) > share  # a beam went through: nothing there
+    if lateral.size > n_in:
+        blocked |= free[:, n_in:].any(axis=1)
     if not blocked.any():
         return need
     first = int(np.argmax(blocked))
@@ -81,14 +128,21 @@ def side_allowance(rect: RectFit, k: int, sign: int, need: float, ground: Ground
 
 class Allowance:
     """``side_allowance`` of one rectangle, computed once per side for the largest growth any
-    candidate class asks (a shorter growth is allowed up to the same first blocked step)."""
+    candidate class asks (a shorter growth is allowed up to the same first blocked step).
+    ``solid``: the object is a vehicle, whose near faces (``near_face``) stay where seen."""
 
     def __init__(self, rect: RectFit, ground: GroundModel, visibility: RangeImage | None,
-                 obj_height: float, max_need: float, xy: np.ndarray, params: OneClickParams):
+                 obj_height: float, max_need: float, xy: np.ndarray, params: OneClickParams,
+                 solid: bool = True):
         self.rect, self.ground, self.visibility, self.params = rect, ground, visibility, params
         self.heights = tuple(min(h, 0.6 * obj_height) for h in params.sight_heights)
         self.max_need = max_need
         self.faces = [seen_face(rect, k, xy, params) for k in (0, 1)]
+        # a solid body (a vehicle) hides what lies behind its near face; people and bicycles do not
+        self.near = [near_face(rect, k, xy, params) if solid else 0 for k in (0, 1)]
+        # an axis seen end-on only: its near face is seen, no side along it
+        self.end_on = [self.near[k] != 0 and side_spread(rect, k, self.near[1 - k], xy, params)
+                       < params.shadow_side_max for k in (0, 1)]
         self.cache: dict = {}
 
     def __call__(self, k: int, sign: int, need: float, floor: float) -> float:
@@ -97,9 +151,12 @@ class Allowance:
         face = self.faces[k]
         face = face[0] if face is not None and face[1] >= self.params.face_min_share * floor else None
         key = (k, sign, face is not None)
+        # behind a seen near face the scanner could not look, but past its flanks and through its
+        # windows: there a few beams seen through are no evidence, most of them are
+        share = self.params.shadow_free_share if self.near[k] == -sign and self.end_on[k] else 0.0
         if key not in self.cache:
             self.cache[key] = side_allowance(self.rect, k, sign, self.max_need, self.ground,
-                                             self.visibility, self.heights, self.params, face)
+                                             self.visibility, self.heights, self.params, face, share)
         return min(need, self.cache[key])
 
 
@@ -131,6 +188,8 @@ def grow_to_prior(rect: RectFit, length_axis: int, prior: SizePrior, allowance: 
             ends[sign] = float(np.linalg.norm(p @ axes))
         far = 1 if ends[1] >= ends[-1] else -1
         for sign in (far, -far):
+            if sign == allowance.near[k]:
+                continue  # the seen near face stays where it was seen: nothing grows toward the sensor
             step = min(need, allow[sign])
             if sign > 0:
                 hi[k] += step
@@ -141,13 +200,19 @@ def grow_to_prior(rect: RectFit, length_axis: int, prior: SizePrior, allowance: 
     return lo, hi, grown, reach_lo, reach_hi
 
 
-def floor_to_min(lo, hi, length_axis: int, prior: SizePrior):
-    """Grow evenly on both sides what is still below the class's smallest size."""
+def floor_to_min(lo, hi, length_axis: int, prior: SizePrior, near=(0, 0)):
+    """Grow what is still below the class's smallest size: evenly on both sides, or away from
+    the sensor only where ``near[k]`` names the side seen as the near face (see ``near_face``)."""
     lo, hi = lo.copy(), hi.copy()
     for k in (0, 1):
         floor = prior.min_length if k == length_axis else prior.min_width
         short = floor - (hi[k] - lo[k])
         if short > 0:
-            lo[k] -= short / 2.0
-            hi[k] += short / 2.0
+            if near[k] < 0:
+                hi[k] += short
+            elif near[k] > 0:
+                lo[k] -= short
+            else:
+                lo[k] -= short / 2.0
+                hi[k] += short / 2.0
     return lo, hi

@@ -68,6 +68,11 @@ def test_cli_pools_several_folders_and_keeps_the_single_folder_shape(tmp_path, c
         assert key in both["pooled"] and key in both["pooled"]["per_class"]["vehicle"]
     assert both["folders"][str(a)]["mean_iou"] == pytest.approx(single["mean_iou"])
     assert "_raw" not in both["folders"][str(a)]
+    # the flag repeated (--data A --data B) pools the same folders; it used to keep only the last
+    assert main(["oneclick", "--data", str(a), "--data", str(b), "--no-dbscan"]) == 0
+    repeated = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert repeated["data"] == [str(a), str(b)]
+    assert repeated["objects"] == both["objects"]
 
 
 @pytest.fixture(scope="module")
@@ -83,5 +88,11 @@ def test_pooled_real_folders_hold_the_issue_16_levels(pooled_real):
     assert ped["mean_iou"] >= 0.55 and ped["recall_50"] >= 0.6
     veh = pooled_real["per_class"]["vehicle"]
     assert veh["recall_50"] >= 0.8 and veh["mean_iou"] >= 0.7
-    assert veh["heading_within_30"] >= 0.7  # the direction, not only the line (was 0.53)
-    assert veh["heading_flipped"] <= 0.25
+    assert veh["heading_within_30"] >= 0.72  # the direction, not only the line (was 0.53; 0.78 in round 2)
+    assert veh["heading_flipped"] <= 0.2
+
+
+def test_the_nuscenes_frame_still_clicks(nuscenes_dir):
+    out = evaluate_oneclick(load_dataset(nuscenes_dir), dbscan=False)
+    veh = out["per_class"]["vehicle"]
+    assert veh["objects"] >= 2 and veh["recall_50"] >= 0.5

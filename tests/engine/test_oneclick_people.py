@@ -145,3 +145,18 @@ def test_the_users_class_is_kept_and_sizes_the_box():
     assert told.class_name == "Car" and told.diagnostics["class_source"] == "user"
     sitting = one_click(ctx, click, class_name="Person_sitting")  # sized as a pedestrian
     assert sitting.ok and sitting.class_name == "Pedestrian"
+
+
+def test_a_handful_of_far_points_is_not_split_into_people():
+    # a sparse far fragment (a dark car's few returns at 40 m) can show two "heads" of a few
+    # points each; parting them would leave too few points for any box
+    gx, gy = np.meshgrid(np.arange(2.0, 50.0, 0.5), np.arange(-6.0, 6.0, 0.5), indexing="ij")
+    road = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, -1.73), np.zeros(gx.size)])
+    blob = np.array([[0.0, 0.0, 0.0], [0.13, 0.0, 0.13], [0.0, 0.13, 0.26], [0.13, 0.13, 0.0]])
+    frag = np.vstack([blob + [40.0, 0.0, -0.73], blob + [40.0, 0.55, -0.73]])
+    points = np.vstack([road, np.column_stack([frag, np.zeros(len(frag))])]).astype(np.float32)
+    ctx = build_context(points)
+    res = one_click(ctx, frag[0])
+    assert res.ok, res.reason
+    assert res.indices.size == len(frag)
+    assert not res.diagnostics["people_split"]
