@@ -14,6 +14,14 @@ track of DIR under each configuration (``sane.configurations``), the engine givi
 - the final ``mean_iou`` and recalls against the reference (the shared protocol), and all of it
   per class.
 
+Keyframe interpolation (``sane.effort.run``): where the configuration offers it (``motion``,
+``guided``, ``full``: the tool's K), the annotator fixes keyframes every ``--keyframe-every`` frames
+of a track (and its last frame), presses K once per pair and checks the filled boxes; ``assists``
+and ``actions_by_kind`` then hold ``interpolate`` (filled boxes; K presses) and ``confirm``
+(Shift+K) where used, and ``interpolation`` says which configurations used it with which method.
+It is off unless ``--interpolation`` is given: the default keeps the frame-by-frame carry everywhere
+(on KITTI tracking interpolation saved actions with the motion model, not with guided tracking).
+
 ``speedup_actions`` = actions(baseline) / actions(full). ``failures``: per configuration and
 assist, how often the assist's box was not already good enough (``ok``: it reached the target with
 no edit), by class, range band and track age (frames the track already had a box), with the
@@ -24,15 +32,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from sane.configurations import CONFIGURATIONS
+from sane.configurations import CONFIGURATIONS, features_of
 from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET
 from sane.effort.costs import seconds
 from sane.effort.profiles import PROFILES, get_profile
-from sane.effort.run import effort_records
+from sane.effort.run import DEFAULT_KEYFRAME_EVERY, effort_records, interpolation_method
 from sane.errors import InputError
 from sane.io import load_dataset
 from sane.metrics import class_group, summarize_ious
 
+ASSISTS = ("carry", "proposal", "oneclick", "draw", "interpolate")  # "interpolate": a filled box
 RANGE_BANDS = (10.0, 20.0, 30.0, 40.0)  # metres: 0-10, 10-20, 20-30, 30-40, 40+
 AGE_BANDS = ((0, 0, "0"), (1, 1, "1"), (2, 2, "2"), (3, 5, "3-5"), (6, 10**9, "6+"))
 
@@ -47,6 +56,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--budget", type=int, default=DEFAULT_BUDGET, help="actions at most per object")
     parser.add_argument("--configurations", default=",".join(CONFIGURATIONS),
                         help="comma-separated subset of " + ",".join(CONFIGURATIONS))
+    parser.add_argument("--keyframe-every", type=int, default=DEFAULT_KEYFRAME_EVERY,
+                        help=f"keyframes every k frames of a track, where interpolation is offered "
+                             f"(default {DEFAULT_KEYFRAME_EVERY})")
+    parser.add_argument("--interpolation", action="store_true",
+                        help="the annotator uses keyframe interpolation where the configuration offers it "
+                             "(off by default: on KITTI tracking it saves actions with the motion model but "
+                             "not with guided tracking; see sane.effort.run)")
+    parser.add_argument("--no-interpolation", action="store_true",
+                        help="carry frame by frame everywhere (the default; overrides --interpolation)")
 
 
 def range_band(r: float) -> str:
@@ -109,7 +127,7 @@ def _counts(keys) -> dict:
 def _failures(recs: list[dict]) -> dict:
     """Per assist: how often its box was not good enough as it came, and where."""
     out = {}
-    for assist in ("carry", "proposal", "oneclick", "draw"):
+    for assist in ASSISTS:
         mine = [r for r in recs if r["assist"] == assist]
         tried = [r for r in recs if assist in r["failed"]]
         if not mine and not tried:
@@ -118,7 +136,7 @@ def _failures(recs: list[dict]) -> dict:
         entry["no_box"] = len(tried)
         entry["by_class"] = _breakdown(mine, lambda r: r["class"])
         entry["by_range"] = _breakdown(mine, lambda r: range_band(r["range"]))
-        if assist == "carry":
+        if assist in ("carry", "interpolate"):
             entry["by_age"] = _breakdown(mine, lambda r: age_band(r["age"]))
             entry["by_gap"] = _breakdown(mine, lambda r: str(r["gap"]))
         if tried:
@@ -128,7 +146,8 @@ def _failures(recs: list[dict]) -> dict:
     return out
 
 
-def summarize(records: list[dict], frame_changes: dict, target: float, profile) -> dict:
+def summarize(records: list[dict], frame_changes: dict, target: float, profile,
+              keyframe_every: int | None = None) -> dict:
     """The benchmark's JSON object from ``effort_records``' output."""
     names = list(frame_changes)
     out = {"objects": 0, "target": target, "profile": get_profile(profile).name, "configurations": {},
@@ -138,7 +157,9 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile) 
         recs = [dict(r, target=target) for r in records if r["config"] == name]
         out["objects"] = len(recs)
         entry = _effort(recs)
-        entry["assists"] = {a: sum(r["assist"] == a for r in recs) for a in ("carry", "proposal", "oneclick", "draw")}
+        entry["assists"] = {a: sum(r["assist"] == a for r in recs) for a in ASSISTS[:4]}
+        if any(r["assist"] == "interpolate" for r in recs):
+            entry["assists"]["interpolate"] = sum(r["assist"] == "interpolate" for r in recs)
         kinds = sorted({k for r in recs for k in r["kinds"]})
         entry["actions_by_kind"] = {k: _mean([r["kinds"].get(k, 0) for r in recs]) for k in kinds}
         entry["frame_changes"] = frame_changes[name]
@@ -146,6 +167,9 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile) 
         entry["per_class"] = _per_class(recs)
         out["configurations"][name] = entry
         out["failures"][name] = _failures(recs)
+    used = {n: interpolation_method(features_of(n)) for n in names if keyframe_every is not None}
+    out["interpolation"] = {"keyframe_every": keyframe_every,
+                            "methods": {n: m for n, m in used.items() if m is not None}}
     conf = out["configurations"]
     if "baseline" in conf and "full" in conf:
         base, full = conf["baseline"], conf["full"]
@@ -167,11 +191,15 @@ def run(args) -> dict:
         raise InputError(f"--configurations {args.configurations!r}: expected some of {', '.join(CONFIGURATIONS)}")
     if not 0.0 < float(args.target) <= 1.0:
         raise InputError(f"--target must be in (0, 1], got {args.target}")
+    use = getattr(args, "interpolation", False) and not getattr(args, "no_interpolation", False)
+    every = int(getattr(args, "keyframe_every", DEFAULT_KEYFRAME_EVERY)) if use else None
+    if every is not None and every < 1:
+        raise InputError(f"--keyframe-every must be >= 1, got {every}")
     scenes = load_dataset(args.data)
     records, frame_changes = effort_records(scenes, names, profile=args.profile, seed=int(args.seed),
                                             target=float(args.target), min_points=int(args.min_points),
-                                            budget=int(args.budget))
-    out = summarize(records, frame_changes, float(args.target), args.profile)
+                                            budget=int(args.budget), keyframe_every=every)
+    out = summarize(records, frame_changes, float(args.target), args.profile, every)
     out.update({"data": str(args.data), "seed": int(args.seed), "min_points": int(args.min_points),
                 "budget": int(args.budget)})
     return out

@@ -49,6 +49,12 @@ BASE_SECONDS = {
     "class": K,
     # change the frame: one key (→ or N); counted per frame, not per object
     "frame": K,
+    # interpolate: K with the keyframe's box selected fills the frames between it and the track's
+    # previous keyframe (static/annotate/tracks.js; the tool records it as one "carry" action)
+    "interpolate": K,
+    # confirm the track's interpolated boxes the worker checked and left as they were: Shift+K
+    # (tracks.js confirm; one "key" action), counted as one keystroke like the other Shift keys here
+    "confirm": K,
 }
 
 KINDS = tuple(BASE_SECONDS)
@@ -62,6 +68,8 @@ DEVICE = {
     "carry": ("keys", "keys"),
     "class": ("keys", "keys"),
     "frame": ("keys", "keys"),
+    "interpolate": ("keys", "keys"),
+    "confirm": ("keys", "keys"),
 }
 
 

@@ -10,7 +10,10 @@ driver what to send:
   creates it with source "one_click"); ``box`` is None when the click found no object;
 - ``accept``: accept the proposal ``proposal_index`` (its box is ``box``);
 - ``carry``: keep the box the tracker carried to this frame (nothing to send but a select);
-- ``class``: set the current box's class to ``class_name``.
+- ``class``: set the current box's class to ``class_name``;
+- ``interpolate``: K on the keyframe box ``box``: the tool fills the frames between it and the
+  track's previous keyframe (offline driver only, ``sane.effort.run``);
+- ``confirm``: Shift+K: the track's interpolated boxes left as they were lose their mark.
 """
 
 from __future__ import annotations
@@ -19,12 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-OPS = ("create", "update", "oneclick", "accept", "carry", "class")
+OPS = ("create", "update", "oneclick", "accept", "carry", "class", "interpolate", "confirm")
 
 
 @dataclass
 class Step:
-    kind: str  # a cost kind of sane.effort.costs (click, drag, key, accept, carry, class, frame)
+    kind: str  # a cost kind of sane.effort.costs (click, drag, key, accept, carry, class, frame, ...)
     op: str  # what the driver must do (OPS)
     box: np.ndarray | None  # (7,) the box after the step; None when the step produced none
     seconds: float  # modelled time of the step (sane.effort.costs.Clock)
@@ -49,7 +52,7 @@ class ObjectTrace:
 
     steps: list[Step]
     box: np.ndarray | None
-    assist: str  # carry | proposal | oneclick | draw: the assist whose box was kept
+    assist: str  # carry | proposal | oneclick | draw (| interpolate, set by sane.effort.run): the kept box's source
     reached: bool  # BEV IoU with the seen box reached the target
     class_name: str | None = None  # the class the box ends with
     iou_seen: float = 0.0  # BEV IoU of the final box with what the annotator saw
