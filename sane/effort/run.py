@@ -29,7 +29,8 @@ draw and, where they act alike, the same hand noise). Details this module decide
   every class key, as static/annotate/app.js does; carrying a box does not change it.
 
 Keyframe interpolation (``keyframe_every`` = k, e.g. ``DEFAULT_KEYFRAME_EVERY``; None, the default:
-off, the frame-by-frame carry everywhere; ``bench effort --interpolation`` turns it on). Where the configuration offers it (``interpolation_method``:
+off, the frame-by-frame carry everywhere; ``bench effort --interpolation`` turns it on). Where the
+configuration offers it (``interpolation_method``:
 the tool's K key comes with the ``motion`` feature, static/annotate/hotkeys.js, and uses the
 strongest tracker, tracks.js ``method()``: the motion path alone in ``motion``, refined by the guided
 search in ``guided`` and ``full``), the annotator works a track as a skilled CVAT-style user does:
