@@ -151,6 +151,14 @@ STATICFILES_DIRS = [
     ("vendor/three/build", NODE_MODULES / "three" / "build"),
     ("vendor/three/addons", NODE_MODULES / "three" / "examples" / "jsm"),
 ]
+# Static files go out gzip-compressed in every profile (three.js: 2.1 MB as npm ships it, ~430 kB so):
+# in production WhiteNoise serves collectstatic's gzip copies (STORAGES below, whatever the profile
+# collectstatic ran under); runserver and the tests' live server run no middleware for static files,
+# so there the first finder answers a text file with a gzip copy (sane_platform/devstatic.py).
+if not PRODUCTION:
+    STATICFILES_FINDERS = ["sane_platform.devstatic.GzipFinder",
+                           "django.contrib.staticfiles.finders.FileSystemFinder",
+                           "django.contrib.staticfiles.finders.AppDirectoriesFinder"]
 MEDIA_URL = "media/"
 MEDIA_ROOT = Path(os.environ.get("MEDIA_ROOT", VAR_DIR / "media"))
 
@@ -176,9 +184,7 @@ else:
 STORAGES = {
     "default": _default_storage,
     "staticfiles": {
-        "BACKEND": "whitenoise.storage.CompressedStaticFilesStorage"
-        if PRODUCTION
-        else "django.contrib.staticfiles.storage.StaticFilesStorage"
+        "BACKEND": "whitenoise.storage.CompressedStaticFilesStorage"  # also when collectstatic runs as development
     },
 }
 

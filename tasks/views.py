@@ -7,11 +7,12 @@ value it sends back as its capability.
 
 from __future__ import annotations
 
-from django.contrib.auth.decorators import login_required
+from django.contrib import messages
+from django.contrib.auth.views import redirect_to_login
 from django.core.exceptions import PermissionDenied
 from django.middleware.csrf import get_token
 from django.shortcuts import get_object_or_404, render
-from django.urls import reverse, reverse_lazy
+from django.urls import reverse
 
 from tasks import signals
 from tasks.actions import annotation as act
@@ -30,9 +31,14 @@ def annotate(request, signed: str):
     return _tool_page(request, assignment, capability=signed)
 
 
-@login_required(login_url=reverse_lazy("admin:login"))
 def annotate_staff(request, pk: int):
-    """A staff member (or the assignment's own user) opens an assignment by its id."""
+    """A staff member (or the assignment's own user) opens an assignment by its id. Signed out, the
+    visitor goes to the sign-in page, which says why (a crowd worker who has this link was given the
+    wrong one: theirs is the start link)."""
+    if not request.user.is_authenticated:
+        messages.info(request, f"This is the staff link of assignment {pk}: staff must sign in to open it. "
+                               "Crowd workers: open the start link you were given instead.")
+        return redirect_to_login(request.get_full_path(), reverse("admin:login"))
     assignment = get_object_or_404(Assignment.objects.select_related("task__scene__project"), pk=pk)
     if not (request.user.is_staff or assignment.user_id == request.user.pk):
         return render(request, "annotate/refused.html", {"reason": "this assignment belongs to someone else"},

@@ -7,7 +7,7 @@
 
 import { fromBox, wrapYaw } from "../common/geometry.js";
 import { actionFor, featureOf, HOTKEYS } from "./hotkeys.js";
-import { $, closeOverlays, keyOverlayOpen, openHelp, openOverlay, toast } from "./ui.js";
+import { $, closeOverlays, dialogKey, keyOverlayOpen, openHelp, openOverlay, openOverlayId, toast } from "./ui.js";
 
 const STEP = 0.05; // metres per key press
 const TURN = Math.PI / 180; // one degree
@@ -25,6 +25,7 @@ export const ACTIONS = {
   modeOneClick: (app) => app.setMode("oneclick"),
   modeDraw: (app) => app.setMode("draw"),
   modeSelect: (app) => app.setMode("select"),
+  nextProposal: (app, step) => app.proposals.cycle(step),
   acceptProposal: (app) => app.proposals.accept(),
   acceptAllProposals: (app) => app.proposals.acceptAll(),
   // Select
@@ -40,7 +41,10 @@ export const ACTIONS = {
     else if (app.joinTrack) { app.joinTrack = null; app.refresh(); toast("A one-click makes a new track again."); }
     else app.select(null);
   },
-  focus: onSelected((app, sel) => app.viewer.focus(sel.box)),
+  focus: (app) => {
+    const target = app.selected() || app.proposals.current();
+    if (target) app.viewer.focus(target.box); else toast("Select a box first (click it, or Tab), or highlight a proposal (J).");
+  },
   // Edit
   move: onSelected((app, sel, [dx, dy, dz]) => {
     const [x, y, z] = fromBox(sel.box, dx * STEP, dy * STEP, dz * STEP);
@@ -116,7 +120,7 @@ export function runAction(app, action, arg) {
 const BUTTONS = {
   "btn-prev": "prevFrame", "btn-next": "nextFrame", "btn-undo": "undo", "btn-redo": "redo", "btn-settings": "settings",
   "btn-help": "help", "btn-submit": "submit", "btn-refit": "refit", "btn-height": "height", "btn-lock": "lock",
-  "btn-delete": "delete", "btn-accept-all": "acceptAllProposals", "btn-carry-start": "carryToStart", "btn-carry-end": "carryToEnd",
+  "btn-delete": "delete", "btn-accept-all": "acceptAllProposals", "btn-next-proposal": "nextProposal", "btn-carry-start": "carryToStart", "btn-carry-end": "carryToEnd",
   "btn-size-track": "sizeToTrack", "btn-best-size": "bestSize", "btn-interpolate": "interpolate", "btn-confirm": "confirmInterpolated",
 };
 
@@ -140,16 +144,18 @@ export class Keys {
 
   down(e) {
     const app = this.app;
+    if (keyOverlayOpen()) { // a dialog has the keys: none reaches the tool behind it
+      app.session.activity();
+      if (e.key === "?" && openOverlayId() === "help") { e.preventDefault(); closeOverlays(); return; }
+      dialogKey(e);
+      return;
+    }
     const tag = (e.target && e.target.tagName) || "";
     if (["INPUT", "SELECT", "TEXTAREA"].includes(tag)) {
       if (e.key === "Escape" || e.key === "Enter") e.target.blur();
       return;
     }
     app.session.activity();
-    if (keyOverlayOpen()) {
-      if (e.key === "Escape" || (e.key === "?" && !$("help").hidden)) { e.preventDefault(); closeOverlays(); }
-      return;
-    }
     if (e.key.toLowerCase() === "c" && !e.ctrlKey && !e.metaKey && !e.altKey) {
       e.preventDefault();
       if (e.repeat) return;

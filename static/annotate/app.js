@@ -102,9 +102,11 @@ export class App {
     this.frames.buildChips();
     this.setMode("select");
     this.session.watchTabs();
-    await this.frames.show(this.info.last_frame ?? this.info.frame_start);
+    const first = this.info.last_frame ?? this.info.frame_start;
+    await this.frames.show(first, { prefetch: false }); // nothing else loads until the first frame is on screen
     await this.viewer.nextRender();
     this.metrics.first_render_ms = performance.now();
+    this.frames.prefetchAround(first);
     if (!localStorage.getItem("sane:help-seen")) { openHelp(this.features); localStorage.setItem("sane:help-seen", "1"); }
     this.resolveReady(this.metrics);
     this.sync.flush();
@@ -251,7 +253,7 @@ export class App {
     this.viewer.highlight(inside);
     this.sidebar.render(boxes, sel, inside.length);
     this.proposals.render();
-    $("hint-line").textContent = hintLine(this.mode, !!sel, this.features, this.joinLabel());
+    this.showHints(!!sel);
     $("btn-undo").disabled = !this.history.canUndo();
     $("btn-redo").disabled = !this.history.canRedo();
   }
@@ -262,7 +264,14 @@ export class App {
     for (const b of document.querySelectorAll("[data-mode]")) b.classList.toggle("active", b.dataset.mode === mode);
     $("view-bev").style.cursor = mode === "draw" ? "crosshair" : mode === "oneclick" ? "cell" : "";
     $("view-main").style.cursor = mode === "oneclick" ? "cell" : "";
-    $("hint-line").textContent = hintLine(mode, !!this.selected(), this.features, this.joinLabel());
+    this.showHints(!!this.selected());
+  }
+
+  showHints(hasSelection) {
+    const proposals = { shown: this.proposals.visible().length, highlighted: !!this.proposals.current() };
+    const text = hintLine(this.mode, hasSelection, this.features, this.joinLabel(), proposals);
+    $("hint-line").textContent = text;
+    $("hint-line").title = text;
   }
 
   joinLabel() { return this.joinTrack ? `${this.joinTrack.class_name} #${this.joinTrack.track_id}` : null; }

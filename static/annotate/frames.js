@@ -37,7 +37,8 @@ export class Frames {
     try { return await promise; } catch (err) { this.cache.delete(index); throw err; }
   }
 
-  async show(index) {
+  // prefetch: load the frames beside it too (the first frame shows before any other loads).
+  async show(index, { prefetch = true } = {}) {
     const app = this.app;
     busy(`Loading frame ${index}…`);
     let data;
@@ -65,10 +66,14 @@ export class Frames {
     this.updateUi();
     app.proposals.load(index);
     for (const k of [...this.cache.keys()]) if (Math.abs(k - index) > 2) this.cache.delete(k);
+    if (prefetch) this.prefetchAround(index);
+    return true;
+  }
+
+  prefetchAround(index) {
     for (const near of [index + 1, index - 1]) {
       if (near >= this.info.frame_start && near <= this.info.frame_end && !this.cache.has(near)) this.load(near).catch(() => {});
     }
-    return true;
   }
 
   async goto(index) {
@@ -256,7 +261,9 @@ export class Frames {
 
   updateUi() {
     const app = this.app, n = this.info.frames.length, pos = app.frame - this.info.frame_start + 1;
-    $("frame-label").textContent = `Frame ${pos} / ${n}`;
+    // the frame's index, as the chips and every message name it, then where it is in the task
+    $("frame-label").textContent = `Frame ${app.frame} · ${pos}/${n}`;
+    $("frame-label").title = `Frame ${app.frame}: ${pos} of the task's ${n} frames (${this.info.frame_start}–${this.info.frame_end})`;
     $("btn-prev").disabled = app.frame <= this.info.frame_start;
     $("btn-next").disabled = app.frame >= this.info.frame_end;
     for (const li of $("frame-chips").children) {

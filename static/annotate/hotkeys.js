@@ -7,7 +7,8 @@ export const HOTKEYS = [
   { group: "Create", keys: ["C"], action: "modeOneClick", feature: "oneclick", text: "One-click mode: click a point of an object to get its box (or hold C and click)" },
   { group: "Create", keys: ["B"], action: "modeDraw", text: "Draw mode: drag a rectangle in the bird's-eye view" },
   { group: "Create", keys: ["V"], action: "modeSelect", text: "Select mode: click a box to select it, drag it in any 2D view" },
-  { group: "Create", keys: ["Enter"], action: "acceptProposal", feature: "proposals", text: "Accept the highlighted proposal (grey box)" },
+  { group: "Create", keys: ["J", "Shift+J"], action: "nextProposal", feature: "proposals", text: "Highlight the next / previous proposal (grey box, nearest first; Z zooms onto it)" },
+  { group: "Create", keys: ["Enter"], action: "acceptProposal", feature: "proposals", text: "Accept the highlighted proposal" },
   { group: "Create", keys: ["Shift+P"], action: "acceptAllProposals", feature: "proposals", text: "Accept all proposals shown (those that overlap no box)" },
   { group: "Select", keys: ["Tab", "Shift+Tab"], action: "selectNext", text: "Select the next / previous box" },
   { group: "Select", keys: ["Esc"], action: "escape", text: "Deselect, leave a mode, close a panel" },
@@ -89,6 +90,7 @@ export function actionFor(ev) {
   if (lower === "q") return ["rotate", 1];
   if (lower === "e") return ["rotate", -1];
   if (lower === "p") return shift ? ["acceptAllProposals"] : ["toggleProposals"];
+  if (lower === "j") return ["nextProposal", shift ? -1 : 1];
   if (lower === "u") return [shift ? "bestSize" : "sizeToTrack"];
   if (lower === "k") return [shift ? "confirmInterpolated" : "interpolate"];
   const simple = { c: "modeOneClick", b: "modeDraw", v: "modeSelect", z: "focus", g: "refit", h: "height",
@@ -97,14 +99,27 @@ export function actionFor(ev) {
   return null;
 }
 
-// A short line of the keys that matter right now, always on screen (only enabled actions).
-// join: the track a one-click joins now ("Car #3"), or null.
-export function hintLine(mode, hasSelection, features, join = null) {
+// A short line of the keys that matter right now, always on screen (only enabled actions); it wraps
+// to a second line where the views are narrow, and the help (?) lists every key.
+// join: the track a one-click joins now ("Car #3"), or null. proposals: {shown, highlighted}.
+export function hintLine(mode, hasSelection, features, join = null, proposals = { shown: 0, highlighted: false }) {
   const oneclick = features.has("oneclick");
-  const base = mode === "oneclick" ? `Click an object's points → box${join ? ` (joins ${join})` : ""} · Esc leave`
-    : mode === "draw" ? "Drag a rectangle in the bird's-eye view · Esc leave"
-      : `${oneclick ? `C one-click${join ? ` (joins ${join})` : ""} · ` : ""}B draw · click a box to select`;
-  const edit = hasSelection ? ` · W/A/S/D move · Q/E rotate · Shift+W/A/S/D size${oneclick ? " · G re-fit" : ""} · L lock · Del delete`
-    + ` · U size to track${features.has("motion") ? " · K interpolate" : ""}` : "";
-  return `${base}${edit} · →/← next/previous frame · Shift+→/← carry to the end/start · Ctrl+Z undo · ? all keys`;
+  const parts = [];
+  if (mode === "oneclick") parts.push(`Click an object's points → box${join ? ` (joins ${join})` : ""}`, "Esc leave");
+  else if (mode === "draw") parts.push("Drag a rectangle in the bird's-eye view", "Esc leave");
+  else if (proposals.highlighted) parts.push("Enter accept the proposal", "J / Shift+J next / previous", "Esc clear");
+  else {
+    if (oneclick) parts.push(`C one-click${join ? ` (joins ${join})` : ""}`);
+    parts.push("B draw");
+    if (!hasSelection && features.has("proposals") && proposals.shown) parts.push("J proposals (Enter accept, Shift+P all)");
+    if (!hasSelection) parts.push("click a box to select");
+  }
+  if (hasSelection) {
+    parts.push("W/A/S/D move", "Q/E rotate", "Shift+W/A/S/D size");
+    if (oneclick) parts.push("G re-fit");
+    parts.push("L lock", "Del delete", "U size to track");
+    if (features.has("motion")) parts.push("K interpolate");
+  }
+  parts.push("→/← frame", "Shift+→/← carry to end/start", "Ctrl+Z undo", "? all keys");
+  return parts.join(" · ");
 }

@@ -77,6 +77,7 @@ export class SubmitFlow {
     }
     const next = crowd.redirect_url || crowd.next_url;
     if (next) { $("done-continue").href = next; $("done-continue").hidden = false; }
+    $("done-close").classList.toggle("primary", !next); // the dialog's one way on takes the focus
     openOverlay("done");
   }
 }

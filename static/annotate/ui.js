@@ -23,18 +23,71 @@ export function toast(text, kind = "", ms = 3500) {
   setTimeout(() => el.remove(), ms);
 }
 
+// The overlays are modal dialogs: opening one puts the focus on its primary button (the first
+// control when that is disabled), makes the page behind inert (no clicks, no focus), and keeps the
+// keys to itself (dialogKey: Tab cycles its controls, Esc closes it; no hotkey reaches the tool).
+// Closing it gives the focus back to where it was (the button that opened it, say).
+const FOCUSABLE = "button, [href], input, select, textarea, [tabindex]:not([tabindex='-1'])";
+let returnFocus = null;
+
 export function openOverlay(id) {
-  closeOverlays();
+  const back = openOverlayId() ? returnFocus : document.activeElement;
+  closeOverlays({ restore: false });
+  returnFocus = back;
   $(id).hidden = false;
+  setBehindInert(true);
+  (primaryControl($(id)) || $(id).querySelector(".panel")).focus();
 }
 
-export function closeOverlays() {
+export function closeOverlays({ restore = true } = {}) {
+  const was = openOverlayId();
   for (const id of OVERLAYS) $(id).hidden = true;
+  setBehindInert(false);
+  if (!was || !restore) return;
+  const el = returnFocus;
+  returnFocus = null;
+  if (el && el.isConnected && el !== document.body && typeof el.focus === "function") el.focus();
+  else if (document.activeElement && document.activeElement.blur) document.activeElement.blur();
 }
 
-// An overlay that takes the keys (the done overlay does not: the tool is read-only then).
+// The open overlay's id, or null.
+export function openOverlayId() {
+  return OVERLAYS.find((id) => !$(id).hidden) || null;
+}
+
+// Whether a dialog is open: then the keys are its own, none reaches the tool.
 export function keyOverlayOpen() {
-  return !$("help").hidden || !$("settings").hidden || !$("submit").hidden;
+  return openOverlayId() !== null;
+}
+
+function setBehindInert(on) {
+  for (const el of [document.querySelector(".topbar"), $("tool")]) if (el) el.inert = on;
+}
+
+function controls(overlay) {
+  return [...overlay.querySelectorAll(FOCUSABLE)].filter((el) => !el.disabled && !el.closest("[hidden]") && el.getClientRects().length > 0);
+}
+
+function primaryControl(overlay) {
+  const list = controls(overlay);
+  return list.find((el) => el.classList.contains("primary")) || list[0] || null;
+}
+
+// A key while a dialog is open: Esc closes it, Tab / Shift+Tab cycle its controls (the focus never
+// leaves it); any other key goes to the focused control only. False when no dialog is open.
+export function dialogKey(e) {
+  const id = openOverlayId();
+  if (!id) return false;
+  if (e.key === "Escape") { e.preventDefault(); closeOverlays(); return true; }
+  if (e.key === "Tab") {
+    e.preventDefault();
+    const list = controls($(id));
+    if (!list.length) return true;
+    const i = list.indexOf(document.activeElement);
+    const next = i < 0 ? (e.shiftKey ? list.length - 1 : 0) : (i + (e.shiftKey ? -1 : 1) + list.length) % list.length;
+    list[next].focus();
+  }
+  return true;
 }
 
 // The help: the keys of the actions the assignment's features enable (a Set of feature names).

@@ -10,6 +10,7 @@ import { fromBox, handlePoint, toBox } from "../common/geometry.js";
 import { classColor, HIGHLIGHT, pointColors } from "./colors.js";
 import { BoxLabels } from "./labels.js";
 
+const PROPOSAL_COLOR = 0xc3cad3; // light grey: no class has it
 const SLAB_MARGIN = 0.4; // metres of points beside the box the side and front views keep
 // An interpolated box (filled between keyframes, not yet checked) is drawn with dashed edges.
 const DASHED_EDGES = (() => { const l = new THREE.LineSegments(UNIT_EDGES.clone()); l.computeLineDistances(); return l.geometry; })();
@@ -211,14 +212,27 @@ export class Viewer {
     if (this.currentBoxes) this.setBoxes(this.currentBoxes, this.selectedBox && this.selectedBox.uid);
   }
 
+  // Proposals: light grey edges over a grey fill (the boxes have their class's colour), the
+  // highlighted one white with a brighter fill.
   setProposals(list, highlightId) {
     this.proposalGroup.clear();
     for (const p of list || []) {
       const on = p.id === highlightId;
-      const mat = this.material("line", on ? 0xffffff : 0x8b95a5, on ? 1 : 0.6);
-      const g = new THREE.Group().add(new THREE.LineSegments(UNIT_EDGES, mat), new THREE.LineSegments(HEADING, mat));
+      const mat = this.material("line", on ? 0xffffff : PROPOSAL_COLOR, 1);
+      const g = new THREE.Group().add(new THREE.LineSegments(UNIT_EDGES, mat), new THREE.LineSegments(HEADING, mat),
+                                      new THREE.Mesh(UNIT_FILL, this.material("fill", on ? 0xffffff : PROPOSAL_COLOR, on ? 0.3 : 0.14)));
       this.proposalGroup.add(placeBox(g, p.box));
     }
+    this.requestRender();
+  }
+
+  // Pans the bird's-eye view onto a box that is outside it (the zoom stays).
+  reveal(b) {
+    if (this.project("bev", b[0], b[1], b[2]).inside) return;
+    const bev = this.cameras.bev;
+    bev.position.set(b[0], b[1], 300);
+    bev.lookAt(b[0], b[1], 0);
+    bev.updateProjectionMatrix();
     this.requestRender();
   }
 
