@@ -98,6 +98,19 @@ def first_car(scene, index=0):
     return frame, max(cars, key=lambda r: int(points_in_box(points, r.as_array()).sum()))
 
 
+def reference_box(scene, track_id, index):
+    """The reference box of a track on a frame of the scene."""
+    return ReferenceBox.objects.get(frame__scene=scene, frame__index=index, track_id=track_id)
+
+
+def error_body(res, status=400):
+    """The JSON error of a refused request (``{"detail": ...}``), after checking its status."""
+    assert res.status_code == status, res.content
+    body = res.json()
+    assert isinstance(body["detail"], str) and body["detail"]
+    return body
+
+
 def new_box(client, assignment, frame=0, box=(10, 2, -0.9, 4, 1.7, 1.5, 0.3), **extra):
     body = {"frame": frame, "class_name": "Car", "box": list(box), **extra}
     return client.post(api(assignment, "boxes/"), body, format="json")

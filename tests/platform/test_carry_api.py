@@ -11,22 +11,21 @@ import pytest
 
 from sane.iou import bev_iou
 from tasks.actions import annotation as act
-from tasks.models import AnnotationEvent, Box, ReferenceBox
+from tasks.models import AnnotationEvent, Box
 from tests.platform.fixtures import media_dir  # noqa: F401
-from tests.platform.test_api import api, api_sequence, first_car, make_assignment, new_box, scene, worker_client  # noqa: F401
+from tests.platform.test_api import (  # noqa: F401
+    api,
+    api_sequence,
+    error_body,
+    first_car,
+    make_assignment,
+    new_box,
+    reference_box,
+    scene,
+    worker_client,
+)
 
 pytestmark = pytest.mark.django_db
-
-
-def _ref(scene, track_id, index):
-    return ReferenceBox.objects.get(frame__scene=scene, frame__index=index, track_id=track_id)
-
-
-def _error_shape(res, status=400):
-    assert res.status_code == status, res.content
-    body = res.json()
-    assert isinstance(body["detail"], str) and body["detail"]
-    return body
 
 
 # --- backward carry (track/ direction) ----------------------------------------------------------
@@ -35,8 +34,8 @@ def test_track_backward_goes_to_the_previous_frame_with_each_tracker(scene):
     a = make_assignment(scene)
     c = worker_client(a)
     _, ref = first_car(scene, 0)
-    last = _ref(scene, ref.track_id, 4)
-    prev = _ref(scene, ref.track_id, 3)
+    last = reference_box(scene, ref.track_id, 4)
+    prev = reference_box(scene, ref.track_id, 3)
     boxes = [{"track_id": 7, "box": last.as_array().tolist()}]
     out = {}
     for method in ("copy", "motion", "guided"):
@@ -54,7 +53,7 @@ def test_track_backward_goes_to_the_previous_frame_with_each_tracker(scene):
     # no frame before the task's first one
     assert c.post(api(a, "frames/0/track/"), {"boxes": boxes, "direction": "backward"},
                   format="json").status_code == 404
-    _error_shape(c.post(api(a, "frames/4/track/"), {"boxes": boxes, "direction": "sideways"}, format="json"))
+    error_body(c.post(api(a, "frames/4/track/"), {"boxes": boxes, "direction": "sideways"}, format="json"))
     event = AnnotationEvent.objects.filter(assignment=a, kind="track").order_by("-pk").first()
     assert event.data["direction"] == "forward"
 
@@ -66,7 +65,7 @@ def test_backward_history_is_the_later_frames_latest_first(scene):
     c = worker_client(a)
     _, ref = first_car(scene, 0)
     for i in (2, 3, 4):  # the annotator's boxes of track 5 on frames 2, 3, 4; plus one of another track
-        res = new_box(c, a, frame=i, box=_ref(scene, ref.track_id, i).as_array().tolist(), track_id=5)
+        res = new_box(c, a, frame=i, box=reference_box(scene, ref.track_id, i).as_array().tolist(), track_id=5)
         assert res.status_code == 201
     new_box(c, a, frame=3, box=(30, -8, -1, 4, 1.7, 1.5, 0), track_id=6)
     src = scene.frames.get(index=1)
@@ -74,7 +73,7 @@ def test_backward_history_is_the_later_frames_latest_first(scene):
     hist = act.engine.track_history(a, [5, 6], src, -1, params)
     times = [o.time for o in hist[0]]
     assert len(hist[0]) == 3 and times == sorted(times, reverse=True)  # frame 4 first, frame 2 last
-    np.testing.assert_allclose(hist[0][0].box, _ref(scene, ref.track_id, 4).as_array())
+    np.testing.assert_allclose(hist[0][0].box, reference_box(scene, ref.track_id, 4).as_array())
     assert len(hist[1]) == 1
     forward = act.engine.track_history(a, [5], scene.frames.get(index=4), 1, params)
     times = [o.time for o in forward[0]]
@@ -82,21 +81,21 @@ def test_backward_history_is_the_later_frames_latest_first(scene):
     # the engine gets that history
     with mock.patch("tasks.actions.annotation.engine.motion_only", wraps=act.engine.motion_only) as spy:
         res = c.post(api(a, "frames/1/track/"), {"method": "motion", "direction": "backward",
-                                                 "boxes": [{"track_id": 5, "box": _ref(scene, ref.track_id, 1)
+                                                 "boxes": [{"track_id": 5, "box": reference_box(scene, ref.track_id, 1)
                                                             .as_array().tolist()}]}, format="json")
     assert res.status_code == 200, res.content
     given = spy.call_args.args[1][0]
     assert [o.time for o in given] == [o.time for o in hist[0]]
     assert spy.call_args.kwargs["time_next"] < spy.call_args.kwargs["time_prev"]
     # the motion model, knowing the motion, lands near the reference on frame 0
-    assert bev_iou(np.array(res.json()["boxes"][0]["box"]), _ref(scene, ref.track_id, 0).as_array()) >= 0.5
+    assert bev_iou(np.array(res.json()["boxes"][0]["box"]), reference_box(scene, ref.track_id, 0).as_array()) >= 0.5
 
 
 def test_backward_needs_the_tracker_of_the_configuration(scene):
     a = make_assignment(scene, tool_config="baseline")
     c = worker_client(a)
     boxes = [{"track_id": 0, "box": [10, 2, -1, 4, 2, 1.5, 0]}]
-    body = _error_shape(c.post(api(a, "frames/2/track/"), {"method": "guided", "boxes": boxes,
+    body = error_body(c.post(api(a, "frames/2/track/"), {"method": "guided", "boxes": boxes,
                                                            "direction": "backward"}, format="json"), 403)
     assert "baseline" in body["detail"]
     res = c.post(api(a, "frames/2/track/"), {"method": "copy", "boxes": boxes, "direction": "backward"}, format="json")
@@ -121,7 +120,7 @@ def test_carry_to_the_end_forward_and_backward(scene):
     assert track["carried"] >= 2, track  # the car in front is seen on the next frames
     for f in body["frames"]:
         got = np.array(f["boxes"][0]["box"])
-        assert bev_iou(got, _ref(scene, ref.track_id, f["frame"]).as_array()) >= 0.5
+        assert bev_iou(got, reference_box(scene, ref.track_id, f["frame"]).as_array()) >= 0.5
         np.testing.assert_allclose(got[3:6], ref.as_array()[3:6], atol=1e-6)  # one size: the start box's
     if track["reason"] == "end":
         assert track["last_frame"] == 4 and track["stopped_at"] is None
@@ -129,7 +128,7 @@ def test_carry_to_the_end_forward_and_backward(scene):
         assert track["stopped_at"] == track["last_frame"] + 1
     assert AnnotationEvent.objects.filter(assignment=a, kind="carry").count() == 1
 
-    last = _ref(scene, ref.track_id, 4)
+    last = reference_box(scene, ref.track_id, 4)
     res = c.post(api(a, "frames/4/carry/"), {"method": "guided", "direction": "backward",
                                              "boxes": [{"track_id": 1, "box": last.as_array().tolist()}]},
                  format="json")
@@ -139,7 +138,7 @@ def test_carry_to_the_end_forward_and_backward(scene):
     frames = [f["frame"] for f in body["frames"]]
     assert frames == list(range(3, 3 - body["tracks"][0]["carried"], -1))  # in carry order
     for f in body["frames"]:
-        assert bev_iou(np.array(f["boxes"][0]["box"]), _ref(scene, ref.track_id, f["frame"]).as_array()) >= 0.5
+        assert bev_iou(np.array(f["boxes"][0]["box"]), reference_box(scene, ref.track_id, f["frame"]).as_array()) >= 0.5
     # copy is always there: the box copied unchanged to every frame
     res = c.post(api(a, "frames/1/carry/"), {"method": "copy", "boxes": boxes}, format="json").json()
     assert [f["frame"] for f in res["frames"]] == [2, 3, 4] and res["tracks"][0]["reason"] == "end"
@@ -150,7 +149,8 @@ def test_carry_stops_at_a_frame_that_has_the_track_already(scene):
     a = make_assignment(scene)
     c = worker_client(a)
     _, ref = first_car(scene, 0)
-    assert new_box(c, a, frame=3, box=_ref(scene, ref.track_id, 3).as_array().tolist(), track_id=2).status_code == 201
+    mine = reference_box(scene, ref.track_id, 3).as_array().tolist()
+    assert new_box(c, a, frame=3, box=mine, track_id=2).status_code == 201
     res = c.post(api(a, "frames/0/carry/"), {"method": "copy", "boxes": [
         {"track_id": 2, "box": ref.as_array().tolist()}, {"track_id": 9, "box": [30, -8, -1, 4, 1.7, 1.5, 0]}]},
         format="json").json()
@@ -170,20 +170,20 @@ def test_carry_bad_input_and_caps(scene, settings):
     c = worker_client(a)
     box = [10, 2, -1, 4, 2, 1.5, 0]
     boxes = [{"track_id": 0, "box": box}]
-    _error_shape(c.post(api(a, "frames/4/carry/"), {"boxes": boxes}, format="json"))  # nothing after the last
-    _error_shape(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "direction": "backward"}, format="json"))
-    body = _error_shape(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "colour": "red"}, format="json"))
+    error_body(c.post(api(a, "frames/4/carry/"), {"boxes": boxes}, format="json"))  # nothing after the last
+    error_body(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "direction": "backward"}, format="json"))
+    body = error_body(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "colour": "red"}, format="json"))
     assert "colour" in body["errors"]
-    _error_shape(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "method": "teleport"}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "max_frames": 0}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/carry/"), {"boxes": [{"track_id": 0, "box": box[:6]}]}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/carry/"), {"boxes": boxes * 2}, format="json"))  # a track twice
+    error_body(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "method": "teleport"}, format="json"))
+    error_body(c.post(api(a, "frames/0/carry/"), {"boxes": boxes, "max_frames": 0}, format="json"))
+    error_body(c.post(api(a, "frames/0/carry/"), {"boxes": [{"track_id": 0, "box": box[:6]}]}, format="json"))
+    error_body(c.post(api(a, "frames/0/carry/"), {"boxes": boxes * 2}, format="json"))  # a track twice
     assert c.post(api(a, "frames/9/carry/"), {"boxes": boxes}, format="json").status_code == 404
     # boxes x frames over the cap: refused at once, saying how many frames would pass
     settings.SANE_CARRY_MAX_STEPS = 10
     many = [{"track_id": i, "box": [10 + 5 * i, 2, -1, 4, 2, 1.5, 0]} for i in range(4)]
     started = time.perf_counter()
-    body = _error_shape(c.post(api(a, "frames/0/carry/"), {"method": "guided", "boxes": many}, format="json"))
+    body = error_body(c.post(api(a, "frames/0/carry/"), {"method": "guided", "boxes": many}, format="json"))
     assert time.perf_counter() - started < 3.0
     assert "16 box-frames" in body["detail"] and "at most 2 frames" in body["detail"]
     res = c.post(api(a, "frames/0/carry/"), {"method": "copy", "boxes": many, "max_frames": 2}, format="json")
@@ -191,7 +191,7 @@ def test_carry_bad_input_and_caps(scene, settings):
     assert c.get(api(a)).json()["limits"]["carry_max_steps"] == 10
     # more boxes than a track request takes
     settings.SANE_CARRY_MAX_STEPS = 100000
-    body = _error_shape(c.post(api(a, "frames/0/carry/"), {"method": "copy", "boxes": [
+    body = error_body(c.post(api(a, "frames/0/carry/"), {"method": "copy", "boxes": [
         {"track_id": i, "box": box} for i in range(201)]}, format="json"))
     assert "200" in body["detail"]
 
@@ -230,7 +230,7 @@ def test_carry_needs_the_tracker_of_the_configuration(scene):
         c = worker_client(a)
         boxes = [{"track_id": 0, "box": [10, 2, -1, 4, 2, 1.5, 0]}]
         for method in refused:
-            body = _error_shape(c.post(api(a, "frames/0/carry/"), {"method": method, "boxes": boxes}, format="json"),
+            body = error_body(c.post(api(a, "frames/0/carry/"), {"method": method, "boxes": boxes}, format="json"),
                                 403)
             assert config in body["detail"]
         for method in allowed:

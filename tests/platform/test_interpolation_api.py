@@ -9,14 +9,16 @@ import numpy as np
 import pytest
 
 from sane.iou import bev_iou
-from tasks.models import AnnotationEvent, Box, ReferenceBox
+from tasks.models import AnnotationEvent, Box
 from tests.platform.fixtures import media_dir  # noqa: F401
 from tests.platform.test_api import (  # noqa: F401
     api,
     api_sequence,
+    error_body,
     first_car,
     make_assignment,
     new_box,
+    reference_box,
     scene,
     simulated_click,
     worker_client,
@@ -25,24 +27,13 @@ from tests.platform.test_api import (  # noqa: F401
 pytestmark = pytest.mark.django_db
 
 
-def _ref(scene, track_id, index):
-    return ReferenceBox.objects.get(frame__scene=scene, frame__index=index, track_id=track_id)
-
-
-def _error_shape(res, status=400):
-    assert res.status_code == status, res.content
-    body = res.json()
-    assert isinstance(body["detail"], str) and body["detail"]
-    return body
-
-
 # --- interpolation --------------------------------------------------------------------------------
 
 def test_interpolate_fills_the_frames_between_two_keyframes(scene):
     a = make_assignment(scene)
     c = worker_client(a)
     _, ref = first_car(scene, 0)
-    ka, kb = _ref(scene, ref.track_id, 0).as_array(), _ref(scene, ref.track_id, 4).as_array()
+    ka, kb = reference_box(scene, ref.track_id, 0).as_array(), reference_box(scene, ref.track_id, 4).as_array()
     out = {}
     for method in ("motion", "guided"):
         res = c.post(api(a, "frames/0/interpolate/"), {"track_id": 3, "to_frame": 4, "box": ka.tolist(),
@@ -55,7 +46,7 @@ def test_interpolate_fills_the_frames_between_two_keyframes(scene):
         out[method] = body
         for b in body["boxes"]:
             got = np.array(b["box"])
-            assert bev_iou(got, _ref(scene, ref.track_id, b["frame"]).as_array()) >= 0.5
+            assert bev_iou(got, reference_box(scene, ref.track_id, b["frame"]).as_array()) >= 0.5
             np.testing.assert_allclose(got[3:6], body["size"], atol=1e-6)  # one size for the track
     # the keyframes may come in either order: from frame 4 back to frame 0, the same boxes
     back = c.post(api(a, "frames/4/interpolate/"), {"track_id": 3, "to_frame": 0, "box": kb.tolist(),
@@ -76,28 +67,28 @@ def test_interpolate_bad_input_and_configurations(scene, settings):
     c = worker_client(a)
     box = [10, 2, -1, 4, 2, 1.5, 0]
     good = {"track_id": 3, "to_frame": 4, "box": box, "to_box": box}
-    _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "to_frame": 1}, format="json"))  # none between
-    _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "to_frame": 0}, format="json"))
-    body = _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "speed": 3}, format="json"))
+    error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "to_frame": 1}, format="json"))  # none between
+    error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "to_frame": 0}, format="json"))
+    body = error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "speed": 3}, format="json"))
     assert "speed" in body["errors"]
-    _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "method": "copy"}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "to_box": box[:5]}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "track_id": -1}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/interpolate/"), {**good, "box": [10, 2, -1, 0, 2, 1.5, 0]}, format="json"))
+    error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "method": "copy"}, format="json"))
+    error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "to_box": box[:5]}, format="json"))
+    error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "track_id": -1}, format="json"))
+    error_body(c.post(api(a, "frames/0/interpolate/"), {**good, "box": [10, 2, -1, 0, 2, 1.5, 0]}, format="json"))
     missing = dict(good)
     del missing["to_box"]
-    assert "to_box" in _error_shape(c.post(api(a, "frames/0/interpolate/"), missing, format="json"))["errors"]
+    assert "to_box" in error_body(c.post(api(a, "frames/0/interpolate/"), missing, format="json"))["errors"]
     assert c.post(api(a, "frames/0/interpolate/"), {**good, "to_frame": 9}, format="json").status_code == 404
     settings.SANE_CARRY_MAX_STEPS = 2
-    assert "at most 2 frames" in _error_shape(c.post(api(a, "frames/0/interpolate/"), good, format="json"))["detail"]
+    assert "at most 2 frames" in error_body(c.post(api(a, "frames/0/interpolate/"), good, format="json"))["detail"]
     settings.SANE_CARRY_MAX_STEPS = 1000
     # the baseline has no interpolation; the motion configuration has its path, not the guided search
     base = make_assignment(scene, tool_config="baseline", worker="w-base")
-    assert "baseline" in _error_shape(worker_client(base).post(api(base, "frames/0/interpolate/"), good,
+    assert "baseline" in error_body(worker_client(base).post(api(base, "frames/0/interpolate/"), good,
                                                                format="json"), 403)["detail"]
     motion = make_assignment(scene, tool_config="motion", worker="w-motion")
     mc = worker_client(motion)
-    _error_shape(mc.post(api(motion, "frames/0/interpolate/"), {**good, "method": "guided"}, format="json"), 403)
+    error_body(mc.post(api(motion, "frames/0/interpolate/"), {**good, "method": "guided"}, format="json"), 403)
     res = mc.post(api(motion, "frames/0/interpolate/"), good, format="json")
     assert res.status_code == 200 and res.json()["method"] == "motion"
 
@@ -143,7 +134,7 @@ def test_track_size_from_the_best_seen_frames(scene):
     a = make_assignment(scene)
     c = worker_client(a)
     _, ref = first_car(scene, 0)
-    refs = [_ref(scene, ref.track_id, i).as_array() for i in range(5)]
+    refs = [reference_box(scene, ref.track_id, i).as_array() for i in range(5)]
     boxes = []
     for i, r in enumerate(refs):  # the worker's boxes: frame 2 seen badly (short and low)
         b = r.copy()
@@ -169,19 +160,19 @@ def test_track_size_bad_input_caps_and_configurations(scene, settings):
     a = make_assignment(scene)
     c = worker_client(a)
     box = [10, 2, -1, 4, 2, 1.5, 0]
-    _error_shape(c.post(api(a, "track-size/"), {"boxes": []}, format="json"))
-    _error_shape(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}] * 2}, format="json"))
-    assert "size" in _error_shape(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}], "size": 1},
+    error_body(c.post(api(a, "track-size/"), {"boxes": []}, format="json"))
+    error_body(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}] * 2}, format="json"))
+    assert "size" in error_body(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}], "size": 1},
                                          format="json"))["errors"]
-    _error_shape(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}], "best": 0}, format="json"))
+    error_body(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}], "best": 0}, format="json"))
     assert c.post(api(a, "track-size/"), {"boxes": [{"frame": 8, "box": box}]}, format="json").status_code == 404
     settings.SANE_TRACK_SIZE_MAX_BOXES = 1
-    body = _error_shape(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}, {"frame": 1, "box": box}]},
+    body = error_body(c.post(api(a, "track-size/"), {"boxes": [{"frame": 0, "box": box}, {"frame": 1, "box": box}]},
                                format="json"))
     assert "at most 1" in body["detail"]
     for config in ("baseline", "motion", "oneclick"):
         other = make_assignment(scene, tool_config=config, worker=f"w-{config}")
-        _error_shape(worker_client(other).post(api(other, "track-size/"), {"boxes": [{"frame": 0, "box": box}]},
+        error_body(worker_client(other).post(api(other, "track-size/"), {"boxes": [{"frame": 0, "box": box}]},
                                                format="json"), 403)
 
 
@@ -193,7 +184,7 @@ def test_one_click_in_a_sequence_takes_the_track_size(scene):
     plain = c.post(api(a, "frames/0/oneclick/"), {"click": click}, format="json").json()
     assert plain["ok"] and plain["track_size"] is None
     # the track has a box on frame 1 with a size of its own
-    sized = np.array(_ref(scene, ref.track_id, 1).as_array())
+    sized = np.array(reference_box(scene, ref.track_id, 1).as_array())
     sized[3:6] = [4.4, 1.9, 1.6]
     assert new_box(c, a, frame=1, box=sized.tolist(), track_id=8).status_code == 201
     joined = c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": 8}, format="json").json()
@@ -205,8 +196,8 @@ def test_one_click_in_a_sequence_takes_the_track_size(scene):
     # a track with no box elsewhere: one-click's own size
     alone = c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": 99}, format="json").json()
     assert alone["track_size"] is None and np.allclose(alone["box"], plain["box"])
-    _error_shape(c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": "x"}, format="json"))
-    _error_shape(c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": -3}, format="json"))
+    error_body(c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": "x"}, format="json"))
+    error_body(c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": -3}, format="json"))
 
 
 def test_schema_documents_the_new_endpoints(admin_client):
