@@ -18,7 +18,7 @@ from django.db.models import F
 
 from sane import proposals
 from sane.oneclick import build_context
-from tasks.actions.annotation.engine import precomputed_segmentation, store_frame_context
+from tasks.actions.annotation.contexts import precomputed_segmentation, store_frame_context
 from tasks.actions.frames import load_frame_points, save_file
 from tasks.models import Frame, PrecomputeRun, Proposal, Scene
 

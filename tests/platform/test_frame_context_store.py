@@ -11,7 +11,7 @@ import pytest
 from sane.oneclick import build_context, one_click
 from tasks.actions import annotation as act
 from tasks.actions import precompute
-from tasks.actions.annotation import engine
+from tasks.actions.annotation import contexts
 from tasks.actions.frames import load_frame_points
 from tasks.models import Frame, Scene
 from tests.platform.fixtures import SYNTHETIC, import_test_scenes, media_dir  # noqa: F401
@@ -29,7 +29,7 @@ def scene(media_dir):
 
 
 def _stored(media_dir, frame) -> bool:
-    return (media_dir / engine.context_storage_name(frame)).is_file()
+    return (media_dir / contexts.context_storage_name(frame)).is_file()
 
 
 def _clicks(ctx, n=12):
@@ -53,7 +53,7 @@ def test_precompute_stores_the_context_and_a_fresh_process_loads_it(scene, media
     assert "load" in loaded.timings_ms and "total" not in loaded.timings_ms  # loaded, not built
     assert loaded.segmentation.info.get("segmenter") == "precomputed"
     points = load_frame_points(frame)
-    built = build_context(points, segmentation=engine._stored_segmentation(frame, points.shape[0]))
+    built = build_context(points, segmentation=contexts._stored_segmentation(frame, points.shape[0]))
     for click in _clicks(built):
         _same(one_click(built, click), one_click(loaded, click))
 
@@ -86,20 +86,20 @@ def test_first_click_of_a_fresh_process_only_loads(scene, media_dir):
 
 def test_a_changed_file_or_engine_version_is_another_name(scene, monkeypatch):
     frame = scene.frames.get(index=0)
-    name = engine.context_storage_name(frame)
+    name = contexts.context_storage_name(frame)
     frame.segmentation_file.name = "segmentation/scene-1/000000_x.seg.gz"
-    assert engine.context_storage_name(frame) != name
+    assert contexts.context_storage_name(frame) != name
     frame = Frame.objects.get(pk=frame.pk)
     frame.point_file.name = frame.point_file.name + ".new"
-    assert engine.context_storage_name(frame) != name
+    assert contexts.context_storage_name(frame) != name
     frame = Frame.objects.get(pk=frame.pk)
-    monkeypatch.setattr(engine, "context_version", lambda: "ctx999")
-    assert engine.context_storage_name(frame) != name
+    monkeypatch.setattr(contexts, "context_version", lambda: "ctx999")
+    assert contexts.context_storage_name(frame) != name
 
 
 def test_a_broken_stored_context_is_rebuilt(scene, media_dir):
     frame = scene.frames.get(index=0)
-    path = media_dir / engine.context_storage_name(frame)
+    path = media_dir / contexts.context_storage_name(frame)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(b"truncated")
     ctx = act.frame_context(frame)

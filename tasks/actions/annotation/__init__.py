@@ -40,22 +40,24 @@ from tasks.actions.annotation.carry import (
     interpolate_track,
     track_size_of,
 )
-from tasks.actions.annotation.engine import (
+from tasks.actions.annotation.contexts import (
     CONTEXT_CACHE_SIZE,
-    DIRECTIONS,
     cached_frame_count,
-    check_track_size,
     clear_context_cache,
     context_cache_size,
-    estimate_box_height,
     frame_context,
+    warm_frame,
+)
+from tasks.actions.annotation.engine import (
+    DIRECTIONS,
+    check_track_size,
+    estimate_box_height,
     frame_proposals,
     one_click_at,
     oneclick_params,
     refit_box,
     track_to_next,
     tracking_params,
-    warm_frame,
 )
 from tasks.actions.annotation.errors import AnnotationError, Closed, Conflict, FeatureDisabled, NotFound
 from tasks.actions.annotation.events import clean_events, record_events
