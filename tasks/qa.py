@@ -53,8 +53,10 @@ def is_partial(report: QAReport | None) -> bool:
 
 
 def group_of(assignment: Assignment) -> str:
-    """Table 1's worker group: skilled staff annotators or crowd workers."""
-    return "skilled" if assignment.user_id and not assignment.annotator_id else "crowd"
+    """Table 1's worker group: skilled (staff, or an annotator marked skilled) or crowd workers."""
+    if assignment.annotator_id:
+        return "skilled" if assignment.annotator.skilled else "crowd"
+    return "skilled" if assignment.user_id else "crowd"
 
 
 def worker_label(assignment: Assignment) -> str:

@@ -14,7 +14,7 @@ from django.shortcuts import redirect, render
 from django.urls import path, reverse
 from django.utils.html import format_html
 
-from tasks.actions.annotators import set_blocked, set_simulated
+from tasks.actions.annotators import set_blocked, set_simulated, set_skilled
 from tasks.models import Project
 from workers import conf
 from workers.actions import decisions
@@ -248,12 +248,12 @@ def _fmt(value):
 
 @admin.register(Worker)
 class WorkerAdmin(admin.ModelAdmin):
-    list_display = ("__str__", "backend", "external_id", "trust", "blocked", "simulated", "n_assignments",
+    list_display = ("__str__", "backend", "external_id", "trust", "blocked", "simulated", "skilled", "n_assignments",
                     "n_submitted", "n_approved", "n_rejected", "agreement", "gold", "recall", "paid", "last_seen_at")
-    list_filter = ("backend", "annotator__blocked", "annotator__simulated")
+    list_filter = ("backend", "annotator__blocked", "annotator__simulated", "annotator__skilled")
     search_fields = ("external_id", "display_name")
     readonly_fields = ("backend", "external_id", "created_at", "last_seen_at")
-    actions = ["block", "unblock", "mark_simulated", "mark_people"]
+    actions = ["block", "unblock", "mark_simulated", "mark_people", "mark_skilled", "mark_crowd"]
 
     def get_queryset(self, request):
         paid = Payment.objects.filter(worker=OuterRef("pk"), status=Payment.Status.SENT).values("worker") \
@@ -272,6 +272,10 @@ class WorkerAdmin(admin.ModelAdmin):
     @admin.display(description="simulated", boolean=True, ordering="annotator__simulated")
     def simulated(self, obj):
         return obj.annotator.simulated
+
+    @admin.display(description="skilled", boolean=True, ordering="annotator__skilled")
+    def skilled(self, obj):
+        return obj.annotator.skilled
 
     @admin.display(description="assignments", ordering="n_assignments")
     def n_assignments(self, obj):
@@ -321,6 +325,14 @@ class WorkerAdmin(admin.ModelAdmin):
     @admin.action(description="Mark selected workers as people (not simulated)")
     def mark_people(self, request, queryset):
         set_simulated(queryset.values_list("annotator_id", flat=True), False)
+
+    @admin.action(description="Count selected workers as skilled annotators in the reports")
+    def mark_skilled(self, request, queryset):
+        set_skilled(queryset.values_list("annotator_id", flat=True), True)
+
+    @admin.action(description="Count selected workers as crowd workers in the reports")
+    def mark_crowd(self, request, queryset):
+        set_skilled(queryset.values_list("annotator_id", flat=True), False)
 
 
 @admin.register(Payment)

@@ -36,7 +36,15 @@ def set_blocked(annotator_ids: Iterable[int], blocked: bool, reason: str = "") -
         blocked=bool(blocked), blocked_reason=(reason if blocked else "")[:500])
 
 
-def set_simulated(annotator_ids: Iterable[int], simulated: bool = True) -> int:
+def set_simulated(annotator_ids: Iterable[int], simulated: bool = True, skilled: bool | None = None) -> int:
     """Mark annotators as simulated (a program such as ``simulate_annotators``, not a person), or as
-    people again; the reports mark them. Returns rows changed."""
-    return Annotator.objects.filter(pk__in=list(annotator_ids)).update(simulated=bool(simulated))
+    people again; the reports mark them. ``skilled`` (when given) also sets their group. Returns rows changed."""
+    fields = {"simulated": bool(simulated)}
+    if skilled is not None:
+        fields["skilled"] = bool(skilled)
+    return Annotator.objects.filter(pk__in=list(annotator_ids)).update(**fields)
+
+
+def set_skilled(annotator_ids: Iterable[int], skilled: bool = True) -> int:
+    """Count annotators in the skilled group of the reports (Tables 1-3), or in the crowd again."""
+    return Annotator.objects.filter(pk__in=list(annotator_ids)).update(skilled=bool(skilled))

@@ -52,6 +52,9 @@ class Annotator(models.Model):
     blocked_reason = models.CharField(max_length=500, blank=True)
     simulated = models.BooleanField(default=False, help_text="a program, not a person (simulate_annotators): "
                                                              "marked as simulated in the reports")
+    skilled = models.BooleanField(default=False, help_text="a skilled annotator (in-house, trained, or a simulated "
+                                                           "skilled profile) reached through a crowd link: the "
+                                                           "reports count them in the skilled group, not the crowd")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:

@@ -55,7 +55,7 @@ class CrowdRun:
     output: str
     summary: Summary
     assignments: list[dict]
-    annotators: list[dict]  # the simulated workers' annotators: {pid, simulated}
+    annotators: list[dict]  # the simulated workers' annotators: {pid, simulated, skilled}
     report: dict
     qa_reports: int
     tasks: int
@@ -94,7 +94,8 @@ def run_simulation(server: str, monkeypatch) -> CrowdRun:
                  "--seed", str(SEED), "--server", server, stdout=out)
     summary = seen["summary"]
     pids = [w.pid for w in summary.workers]
-    annotators = [{"pid": w.external_id, "simulated": w.annotator.simulated}
+    annotators = [{"pid": w.external_id, "simulated": w.annotator.simulated,
+                   "skilled": w.annotator.skilled}
                   for w in Worker.objects.filter(external_id__in=pids).select_related("annotator")]
     return CrowdRun(
         output=out.getvalue(), summary=summary,

@@ -78,7 +78,9 @@ def test_simulated_crowd_end_to_end(crowd_run):
     assert "assignments done: 2" in run.output and "actions per object" in run.output
 
     rows = {r["configuration"]: r for r in run.report["table2"]}
-    assert set(rows) == {"baseline", "full"} and {r["group"] for r in rows.values()} == {"crowd"}
+    # a skilled profile's workers count in the skilled group (their annotators are marked skilled)
+    assert PROFILE == "skilled"
+    assert set(rows) == {"baseline", "full"} and {r["group"] for r in rows.values()} == {"skilled"}
     for a, s in zip(run.assignments, run.summary.sessions):
         # the server counted exactly the action events the worker sent, over the boxes it left
         assert sum(a["actions"].values()) == sum(s.actions.values()) and a["actions"] == dict(s.actions)
@@ -159,7 +161,7 @@ def test_simulated_workers_get_no_reference_boxes(crowd_run):
             assert not {k for k in _keys(json.loads(text or "null")) if "reference" in k or "gold" in k}, path
     assert texts > 50
     # marked simulated: every simulated worker's annotator, the workers table and Table 2
-    assert len(run.annotators) == WORKERS and all(a["simulated"] for a in run.annotators)
+    assert len(run.annotators) == WORKERS and all(a["simulated"] and a["skilled"] for a in run.annotators)
     assert run.report["workers"] and all(w["simulated"] for w in run.report["workers"])
     assert all(r["simulated_workers"] == r["workers"] == 1 for r in run.report["table2"])
 

@@ -109,13 +109,14 @@ def open_publications(project: Project) -> list[Publication]:
                 .filter(Q(expires_at__isnull=True) | Q(expires_at__gt=now)).order_by("task_id", "pk"))
 
 
-def _mark_simulated(run: WorkerRun) -> None:
-    """Once the crowd has made the worker (its first start, whatever it answered): its annotator is simulated."""
+def _mark_simulated(run: WorkerRun, skilled: bool) -> None:
+    """Once the crowd has made the worker (its first start, whatever it answered): its annotator is
+    simulated, in the skilled group when its profile is."""
     if run.annotator is None:
         worker = Worker.objects.filter(backend="builtin", external_id=run.pid).first()
         if worker is not None:
             run.annotator = worker.annotator_id
-            set_simulated([run.annotator])
+            set_simulated([run.annotator], skilled=skilled)
 
 
 def simulate(project: str, workers: int, profile: str = "skilled", seed: int = 0, server: str | None = None,
@@ -153,7 +154,7 @@ def simulate(project: str, workers: int, profile: str = "skilled", seed: int = 0
                 try:
                     started = start(client, pub.start_url, run.pid)
                 finally:
-                    _mark_simulated(run)
+                    _mark_simulated(run, skilled=prof.name == "skilled")
                 session = Session(client, started, seed=run.seed, profile=prof, clock=clock, target=target,
                                   budget=budget, min_points=min_points)
                 result = session.run()
