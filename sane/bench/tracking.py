@@ -36,7 +36,8 @@ from sane.boxes import points_in_boxes
 from sane.errors import InputError
 from sane.io import load_dataset
 from sane.iou import bev_iou_paired
-from sane.metrics import per_class_summary, summarize_ious
+from sane.metrics import per_class_summary, simulated_click, summarize_ious
+from sane.oneclick import build_context, one_click
 from sane.scene import SCORED_CLASSES
 from sane.tracking import METHODS, Observation, TrackingParams, track_next_frame
 
@@ -116,9 +117,6 @@ def oneclick_starts(frame, boxes: dict) -> dict:
     """{track_id: one-click box} at ``frame`` for the reference boxes {track_id: (box, class)}:
     the protocol's simulated click on each, through ``sane.oneclick``; tracks whose click finds
     no point or whose one-click fails are left out."""
-    from sane.metrics import simulated_click
-    from sane.oneclick import build_context, one_click
-
     points = frame.points
     ctx = None
     out = {}

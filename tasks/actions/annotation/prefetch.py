@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
@@ -56,8 +57,6 @@ def pending_count() -> int:
 
 def wait_idle(timeout: float = 10.0) -> bool:
     """Block until the queued loads are done (tests, and a process shutting down)."""
-    import time
-
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if not pending_count():
