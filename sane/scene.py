@@ -1,7 +1,8 @@
 """The in-memory shape every reader yields and every consumer (benchmarks, platform) reads.
 
 A dataset folder holds scenes; a scene holds frames in time order; a frame holds its points, its
-pose and its reference labels. Points are loaded lazily so a large folder can be walked cheaply.
+pose, its reference labels and the camera images taken with it (none for LiDAR-only data).
+Points are loaded lazily so a large folder can be walked cheaply; images stay files (only checked).
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from sane.camera import Camera
 
 # KITTI object classes, the default ontology; DontCare is kept apart, never scored.
 KITTI_CLASSES = ("Car", "Van", "Truck", "Pedestrian", "Person_sitting", "Cyclist", "Tram", "Misc")
@@ -82,6 +85,14 @@ class Labels:
 
 
 @dataclass
+class FrameImage:
+    """One camera's image of a frame: the camera model and the file, checked when read."""
+
+    camera: Camera
+    path: str  # absolute path of the PNG/JPEG file as read
+
+
+@dataclass
 class Frame:
     """One LiDAR sweep. ``points`` loads on first access and is then cached."""
 
@@ -94,6 +105,7 @@ class Frame:
     timestamp: float | None = None  # seconds
     calib: Calibration | None = None
     source: str = ""  # path of the point file
+    images: list[FrameImage] = field(default_factory=list)
     _points: np.ndarray | None = field(default=None, repr=False)
 
     @property

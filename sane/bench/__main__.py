@@ -18,6 +18,7 @@ BENCHMARKS = {
     "interpolation": "sane.bench.interpolation",
     "iou": "sane.bench.iou",
     "oneclick": "sane.bench.oneclick",
+    "projection": "sane.bench.projection",
     "proposals": "sane.bench.proposals",
     "segmentation": "sane.bench.segmentation",
     "tracking": "sane.bench.tracking",

@@ -14,13 +14,18 @@ track of DIR under each configuration (``sane.configurations``), the engine givi
 - the final ``mean_iou`` and recalls against the reference (the shared protocol), and all of it
   per class.
 
-Keyframe interpolation (``sane.effort.run``): where the configuration offers it (``motion``,
+Keyframe interpolation (``sane.effort.keyframes``): where the configuration offers it (``motion``,
 ``guided``, ``full``: the tool's K), the annotator fixes keyframes every ``--keyframe-every`` frames
 of a track (and its last frame), presses K once per pair and checks the filled boxes; ``assists``
 and ``actions_by_kind`` then hold ``interpolate`` (filled boxes; K presses) and ``confirm``
 (Shift+K) where used, and ``interpolation`` says which configurations used it with which method.
 It is off unless ``--interpolation`` is given: the default keeps the frame-by-frame carry everywhere
 (on KITTI tracking interpolation saved actions with the motion model, not with guided tracking).
+
+Image click (``--image-click``, off by default): where the annotator would one-click an object that a
+camera of the frame sees, they click in the image where it shows (the same cost as a one-click);
+``assists`` then counts ``image_click`` apart from the point-cloud ``oneclick`` (frames without an
+image, and failed image clicks).
 
 ``speedup_actions`` = actions(baseline) / actions(full). ``failures``: per configuration and
 assist, how often the assist's box was not already good enough (``ok``: it reached the target with
@@ -35,13 +40,14 @@ import numpy as np
 from sane.configurations import CONFIGURATIONS, features_of
 from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET
 from sane.effort.costs import seconds
+from sane.effort.keyframes import DEFAULT_KEYFRAME_EVERY, interpolation_method
 from sane.effort.profiles import PROFILES, get_profile
-from sane.effort.run import DEFAULT_KEYFRAME_EVERY, effort_records, interpolation_method
+from sane.effort.run import effort_records
 from sane.errors import InputError
 from sane.io import load_dataset
 from sane.metrics import class_group, summarize_ious
 
-ASSISTS = ("carry", "proposal", "oneclick", "draw", "interpolate")  # "interpolate": a filled box
+ASSISTS = ("carry", "proposal", "oneclick", "draw", "interpolate", "image_click")  # "interpolate": a filled box
 RANGE_BANDS = (10.0, 20.0, 30.0, 40.0)  # metres: 0-10, 10-20, 20-30, 30-40, 40+
 AGE_BANDS = ((0, 0, "0"), (1, 1, "1"), (2, 2, "2"), (3, 5, "3-5"), (6, 10**9, "6+"))
 
@@ -63,6 +69,9 @@ def add_arguments(parser) -> None:
                         help="the annotator uses keyframe interpolation where the configuration offers it "
                              "(off by default: on KITTI tracking it saves actions with the motion model but "
                              "not with guided tracking; see sane.effort.run)")
+    parser.add_argument("--image-click", action="store_true",
+                        help="where a configuration one-clicks an object a camera of the frame sees, the "
+                             "annotator clicks in the image instead (frames without images: in the points)")
     parser.add_argument("--no-interpolation", action="store_true",
                         help="carry frame by frame everywhere (the default; overrides --interpolation)")
 
@@ -147,8 +156,9 @@ def _failures(recs: list[dict]) -> dict:
 
 
 def summarize(records: list[dict], frame_changes: dict, target: float, profile,
-              keyframe_every: int | None = None) -> dict:
-    """The benchmark's JSON object from ``effort_records``' output."""
+              keyframe_every: int | None = None, image_click: bool = False) -> dict:
+    """The benchmark's JSON object from ``effort_records``' output (``image_click``: the run
+    clicked in images, ``--image-click``; adds ``"image_click": true`` and the assist's count)."""
     names = list(frame_changes)
     out = {"objects": 0, "target": target, "profile": get_profile(profile).name, "configurations": {},
            "failures": {}}
@@ -160,6 +170,8 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile,
         entry["assists"] = {a: sum(r["assist"] == a for r in recs) for a in ASSISTS[:4]}
         if any(r["assist"] == "interpolate" for r in recs):
             entry["assists"]["interpolate"] = sum(r["assist"] == "interpolate" for r in recs)
+        if image_click:
+            entry["assists"]["image_click"] = sum(r["assist"] == "image_click" for r in recs)
         kinds = sorted({k for r in recs for k in r["kinds"]})
         entry["actions_by_kind"] = {k: _mean([r["kinds"].get(k, 0) for r in recs]) for k in kinds}
         entry["frame_changes"] = frame_changes[name]
@@ -170,6 +182,8 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile,
     used = {n: interpolation_method(features_of(n)) for n in names if keyframe_every is not None}
     out["interpolation"] = {"keyframe_every": keyframe_every,
                             "methods": {n: m for n, m in used.items() if m is not None}}
+    if image_click:
+        out["image_click"] = True
     conf = out["configurations"]
     if "baseline" in conf and "full" in conf:
         base, full = conf["baseline"], conf["full"]
@@ -198,8 +212,10 @@ def run(args) -> dict:
     scenes = load_dataset(args.data)
     records, frame_changes = effort_records(scenes, names, profile=args.profile, seed=int(args.seed),
                                             target=float(args.target), min_points=int(args.min_points),
-                                            budget=int(args.budget), keyframe_every=every)
-    out = summarize(records, frame_changes, float(args.target), args.profile, every)
+                                            budget=int(args.budget), keyframe_every=every,
+                                            image_click=bool(getattr(args, "image_click", False)))
+    out = summarize(records, frame_changes, float(args.target), args.profile, every,
+                    image_click=bool(getattr(args, "image_click", False)))
     out.update({"data": str(args.data), "seed": int(args.seed), "min_points": int(args.min_points),
                 "budget": int(args.budget)})
     return out

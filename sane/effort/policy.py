@@ -14,6 +14,9 @@ Per object (``annotate_object``):
      carried object never reaches the proposal step);
    - ``proposal``: a proposal overlaps what they see by BEV IoU >= ``PROPOSAL_ACCEPT_IOU`` (the
      usual detection-match rule, the proposals benchmark's ``object_recall_50``);
+   - ``image_click`` (opt-in, where the driver offers it: the oneclick feature and a camera that
+     sees the object): a click in the image where the object shows, one click like a one-click;
+     a failed one is followed by the point-cloud click;
    - ``oneclick``: there is a point to click (the protocol's simulated click, holding C);
    - ``draw``: by hand (``draw_steps``).
    An assist that gives no box (a failed one-click, a carry the driver could not make) costs its
@@ -42,7 +45,7 @@ __all__ = [
     "annotate_object", "best_proposal", "choose_assist", "correct_steps", "draw_steps", "perceive",
 ]
 
-ASSISTS = ("carry", "proposal", "oneclick", "draw")
+ASSISTS = ("carry", "proposal", "oneclick", "draw")  # and "image_click" where a driver offers it
 PROPOSAL_ACCEPT_IOU = 0.5
 
 
@@ -76,13 +79,17 @@ def best_proposal(seen, proposals) -> tuple[int | None, float]:
 
 
 def choose_assist(features, *, has_previous: bool, proposal_box=None, proposals_iou: float = 0.0,
-                  can_click: bool = False, min_proposal_iou: float = PROPOSAL_ACCEPT_IOU) -> str:
-    """The first assist ``features`` offer for this object: carry, proposal, oneclick or draw."""
+                  can_click: bool = False, min_proposal_iou: float = PROPOSAL_ACCEPT_IOU,
+                  can_image_click: bool = False) -> str:
+    """The first assist ``features`` offer for this object: carry, proposal, image_click (only
+    with ``can_image_click``), oneclick or draw."""
     feats = set(features)
     if has_previous:
         return "carry"
     if "proposals" in feats and proposal_box is not None and proposals_iou >= min_proposal_iou:
         return "proposal"
+    if "oneclick" in feats and can_image_click:
+        return "image_click"
     if "oneclick" in feats and can_click:
         return "oneclick"
     return "draw"
@@ -106,7 +113,7 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
                     oneclick_fn: Callable | None = None, carry_fn: Callable | None = None,
                     profile="skilled", rng=None, target: float = DEFAULT_TARGET,
                     budget: int = DEFAULT_BUDGET, last_class: str | None = None,
-                    clock: Clock | None = None) -> ObjectTrace:
+                    clock: Clock | None = None, image_click_fn: Callable | None = None) -> ObjectTrace:
     """Annotate one object end to end (see the module docstring); returns its ObjectTrace.
 
     seen: (7,) what the annotator sees (``perceive``); cls: its class. previous_box: the track's
@@ -115,7 +122,9 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     shown on the frame, proposal_classes their classes. click: (3,) where the person clicks, or
     None; oneclick_fn(click) -> box | (box, class) | OneClickResult | {"ok", "box", "class_name"}
     | None. last_class: the tool's last used class (drawn boxes get it). clock: KLM state to keep
-    across objects (one is made per object otherwise).
+    across objects (one is made per object otherwise). image_click_fn(): the box of the person's
+    click in a camera image where the object shows ({"ok", "box", "class_name", "click"}: click is
+    the 3D point the ray found, or one of oneclick_fn's forms); None: no camera sees the object.
     """
     prof = get_profile(profile)
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -130,11 +139,12 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
         proposals = np.asarray(proposals, dtype=np.float64).reshape(-1, 7)
         p_index, p_iou = best_proposal(seen, proposals)
     can_click = click is not None and oneclick_fn is not None
+    can_image = image_click_fn is not None
     box, box_cls, assist = None, None, "draw"
     while box is None:
         assist = choose_assist(features, has_previous=has_previous,
                                proposal_box=None if p_index is None else proposals[p_index],
-                               proposals_iou=p_iou, can_click=can_click)
+                               proposals_iou=p_iou, can_click=can_click, can_image_click=can_image)
         if assist == "carry":
             has_previous = False
             if carry_fn is None:
@@ -153,6 +163,17 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
             box_cls = box_cls or last_class
             steps.append(Step("accept", "accept", box.copy(), clock.tick("accept", ("accept",)),
                               action="accept", proposal_index=int(p_index)))
+        elif assist == "image_click":
+            can_image = False
+            value = image_click_fn()
+            box, box_cls = _as_result(value)
+            box_cls = box_cls or last_class
+            seed = value.get("click") if isinstance(value, dict) else None
+            steps.append(Step("click", "oneclick", None if box is None else np.asarray(box, dtype=np.float64).copy(),
+                              clock.tick("click", ("click",)), action="image_click",
+                              click=None if seed is None else np.asarray(seed, dtype=np.float64)))
+            if box is None:
+                failed.append("image_click")
         elif assist == "oneclick":
             can_click = False
             point = np.asarray(click, dtype=np.float64).reshape(3)

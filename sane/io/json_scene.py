@@ -15,7 +15,12 @@ A ``sane-scene`` file (UTF-8 JSON)::
                    "class": "Car",
                    "track_id": 3,              # optional, default -1
                    "attrs": {"alpha": 0.1}}],  # optional; kept when every box of the frame has it
-        "dontcare": [[x1, y1, x2, y2]]}]}      # optional image regions
+        "dontcare": [[x1, y1, x2, y2]],        # optional image regions
+        "images": [{"camera": "CAM_FRONT",     # optional, one entry per camera (unique names)
+                    "file": "images/000000.jpg",  # PNG or JPEG inside the JSON file's folder
+                    "width": 1600, "height": 900,  # must equal the file's size
+                    "projection": [12 numbers],  # 3x4 row-major, or "intrinsics": [9] (K, -> [K|0])
+                    "cam_from_lidar": [16 numbers]}]}]}  # 4x4 row-major, LiDAR -> camera
 
 The nuScenes ``boxes.json`` (``lidar_file``, ``objects`` with ``category``, ``bbox_3d`` in the same
 [x, y, z, l, w, h, yaw] gravity-centre convention, ``num_lidar_pts``) is read as one single-frame
@@ -24,8 +29,9 @@ category, num_lidar_pts, num_radar_pts and velocity stay in ``Labels.attrs``.
 
 With ``ReadLimits(json_inside_folder=True)`` (the platform's import) a scene may name only files
 inside its own folder (subfolders included): an absolute path, a ``..`` component, or a symlink that
-resolves outside the folder is refused with ``InputError`` naming the entry. Point files are read
-with the ``ReadLimits`` given (default ``ReadLimits()``).
+resolves outside the folder is refused with ``InputError`` naming the entry. Image files must always
+lie inside it; each is decoded at read time (``sane.io.images``), so a bad image fails the read.
+Point files are read with the ``ReadLimits`` given (default ``ReadLimits()``).
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ import numpy as np
 from sane.boxes import as_boxes
 from sane.errors import InputError
 from sane.io.files import atomic_write
+from sane.io.images import images_to_json, read_json_images
 from sane.io.limits import ReadLimits, limits_or_default
 from sane.io.pointcloud import SUFFIXES, read_points, write_points
 from sane.scene import Calibration, Frame, Labels, Scene
@@ -270,9 +277,9 @@ def read_json_scene(path, data: dict | None = None, limits: ReadLimits | None = 
                 if np.any(size < 1) or np.any(size > 1e6):
                     raise InputError(f"{where}: calib image_size out of range", path)
                 calib.image_size = (int(size[0]), int(size[1]))
+        images = read_json_images(fr.get("images"), base, path, where)
         frames.append(Frame(scene_id, index, str(frame_id), loader, labels=labels, pose=pose,
-                            timestamp=ts, calib=calib,
-                            source=source))
+                            timestamp=ts, calib=calib, source=source, images=images))
     return Scene(scene_id, LAYOUT, frames, source=path)
 
 
@@ -346,7 +353,7 @@ def write_json_scene(path, scene: Scene, points_dir=None) -> None:
 
     With ``points_dir``, every frame's points are written there as ``FRAME_ID.bin`` (KITTI
     layout); without it, frames reference their existing ``Frame.source`` files. Paths are stored
-    relative to the JSON file's folder.
+    relative to the JSON file's folder; images outside it are copied in (``images_to_json``).
     """
     path = os.fspath(path)
     base = os.path.dirname(os.path.abspath(path))
@@ -381,6 +388,8 @@ def write_json_scene(path, scene: Scene, points_dir=None) -> None:
             out["calib"] = {"rect_from_velo": frame.calib.rect_from_velo.tolist(),
                             "P2": frame.calib.P2.tolist(),
                             "image_size": list(frame.calib.image_size)}
+        if frame.images:
+            out["images"] = images_to_json(frame.images, base, frame.frame_id)
         frames.append(out)
     doc = {"format": FORMAT, "version": VERSION, "scene_id": scene.scene_id, "frames": frames}
     try:

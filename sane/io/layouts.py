@@ -3,17 +3,19 @@
 ``DIR`` is looked at as it is, then as ``DIR/training``; the first layout that matches wins:
 
 - ``kitti-tracking``: ``velodyne/SSSS/*.bin`` (+ ``label_02/SSSS.txt``, ``calib/SSSS.txt``,
-  ``oxts/SSSS.txt``): one scene per sequence SSSS; a frame wherever a point cloud exists, its
-  ``index`` the KITTI frame number, timestamp 0.1 s x frame, pose from oxts (LiDAR frame, world =
-  the first IMU pose);
-- ``kitti-object``: ``velodyne/*.bin`` (+ ``label_2``, ``calib``): ONE scene of independent frames
-  in name order, no poses, named after the folder holding ``velodyne`` (``PARENT_training`` when
-  that folder is ``training`` / ``testing``);
+  ``oxts/SSSS.txt``, ``image_02/SSSS/NNNNNN.png``): one scene per sequence SSSS; a frame wherever
+  a point cloud exists, its ``index`` the KITTI frame number, timestamp 0.1 s x frame, pose from
+  oxts (LiDAR frame, world = the first IMU pose);
+- ``kitti-object``: ``velodyne/*.bin`` (+ ``label_2``, ``calib``, ``image_2/*.png``): ONE scene of
+  independent frames in name order, no poses, named after the folder holding ``velodyne``
+  (``PARENT_training`` when that folder is ``training`` / ``testing``);
 - ``kitti-raw``: ``velodyne_points/data/*.bin`` (+ ``tracklet_labels.xml``, ``oxts/data``,
   ``calib_*.txt`` here or in the parent), in ``DIR`` or in its child folders (a date folder of
   drives): one scene per drive, frame index = frame number;
 - ``json``: a ``.json`` file, or the ``sane-scene`` / nuScenes ``boxes.json`` files in ``DIR``.
 
+A KITTI camera-2 image present beside a frame with a calibration becomes ``Frame.images`` (camera 2
+of the calib, sized from the file), checked at read time (``sane.io.images.check_image``).
 Labels and calibrations are read eagerly (small); a folder with labels for some frames must have
 them for all. Point files are read with the ``ReadLimits`` given (default ``ReadLimits()``: at most
 2,000,000 points and 200 MiB per file), checked before a file is read whole. Anything unrecognised
@@ -30,6 +32,7 @@ from pathlib import Path
 from sane.errors import InputError
 from sane.io import json_scene
 from sane.io.files import text_lines
+from sane.io.images import kitti_object_image, kitti_tracking_image
 from sane.io.kitti import (
     frame_number,
     read_kitti_calib,
@@ -149,7 +152,8 @@ def load_kitti_object(root, limits: ReadLimits | None = None) -> Scene:
         if label_dir.is_dir():
             labels = read_kitti_object_labels(_must(label_dir / f"{stem}.txt", "label file"), calib)
         frames.append(Frame(name, k, stem, _loader(b, limits), labels=labels or Labels.empty(),
-                            calib=calib, source=str(b)))
+                            calib=calib, source=str(b),
+                            images=_images(kitti_object_image(root, stem, calib))))
     return Scene(name, "kitti-object", frames, source=str(root))
 
 
@@ -189,10 +193,14 @@ def _tracking_scene(root: Path, seq: str, limits: ReadLimits | None = None) -> S
         Frame(seq, n, b.name[: -len(".bin")], _loader(b, limits),
               labels=labels.get(n, Labels.empty()),
               pose=None if poses is None else poses[n], timestamp=TRACKING_DT * n, calib=calib,
-              source=str(b))
+              source=str(b), images=_images(kitti_tracking_image(root, seq, b.stem, calib)))
         for n, b in numbered
     ]
     return Scene(seq, "kitti-tracking", frames, source=str(root))
+
+
+def _images(image):
+    return [] if image is None else [image]
 
 
 def _find(drive: Path, name: str) -> Path | None:

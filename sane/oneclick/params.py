@@ -218,6 +218,23 @@ class OneClickParams:
     """A seen side ends the object only when it is at least this share of the class's smallest
     member: a shorter one may be a fragment, or a side seen at a grazing angle."""
 
+    # --- image click: a pixel's ray becomes the click (see ``image_click``) ----------------------
+    ray_pixels: float = 4.0
+    """Pixels around the clicked one whose points count as what it shows: a click's slack in the
+    image; the cone's half-angle is atan(ray_pixels / focal length)."""
+    ray_half_angle_deg: float = 0.32
+    """The cone's half-angle (deg) when no focal length is given: 4 px at KITTI's 721 px."""
+    ray_gap: float = 0.6
+    """A depth jump (m) along the ray larger than this separates two things the ray meets: the
+    front of a car from the wall behind it, a person from the car they stand before."""
+    ray_gap_per_metre: float = 0.01
+    """... or larger than this per metre of depth, far away where scan lines lie apart."""
+    ray_min_points: int = 3
+    """Points the nearest depth run needs to be an object: one or two are a stray return."""
+    ray_widen: int = 3
+    """Times the cone doubles while it finds nothing (a pixel between scan rings, a sparse far
+    object)."""
+
     def __post_init__(self) -> None:
         if self.mode not in ("grow", "dbscan"):
             raise InputError(f"mode must be 'grow' or 'dbscan', got {self.mode!r}")

@@ -7,16 +7,16 @@ import argparse
 import numpy as np
 import pytest
 
-import sane.effort.run as run
+import sane.effort.keyframes as keyframes
 from sane.bench import effort as bench
-from sane.effort.run import (
+from sane.effort.keyframes import (
     DEFAULT_KEYFRAME_EVERY,
     MIN_TRACK_FRAMES,
-    effort_records,
     interpolation_method,
     is_keyframe,
     keyframe_before,
 )
+from sane.effort.run import effort_records
 from sane.synthetic import SyntheticConfig, make_scene
 
 
@@ -105,13 +105,13 @@ def test_fills_come_from_the_engine_as_the_platform_asks(straight, monkeypatch):
     """Every K is one interpolate_boxes call for one track: the poses and times of frames a..b, the
     points of the frames between, refined (guided) or the path alone (motion)."""
     calls = []
-    real = run.interpolate_boxes
+    real = keyframes.interpolate_boxes
 
     def spy(box_a, box_b, poses, times, points, params=None, **kw):
         calls.append((np.shape(box_a), len(times), None if points is None else len(points), kw))
         return real(box_a, box_b, poses, times, points, params, **kw)
 
-    monkeypatch.setattr(run, "interpolate_boxes", spy)
+    monkeypatch.setattr(keyframes, "interpolate_boxes", spy)
     recs, _ = effort_records([straight], ["guided", "motion"], keyframe_every=5)
     presses = {c: sum(r["kinds"].get("interpolate", 0) for r in recs if r["config"] == c) for c in ("guided", "motion")}
     assert len(calls) == presses["guided"] + presses["motion"] > 0
