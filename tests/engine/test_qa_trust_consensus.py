@@ -115,3 +115,12 @@ def test_intervals_by_hand():
     assert wide[1] - wide[0] > narrow[1] - narrow[0] > 0
     assert bootstrap_mean_iou([0.3, 0.9, 0.6]) == wide  # seeded: the same report every time
     assert score_confidence([0.9] * MIN_GOLD_OBJECTS)["enough"]
+
+
+@pytest.mark.parametrize("n", [1, 3, 7, 10, 49, 137, 1000])
+def test_wilson_interval_always_holds_the_share_itself(n):
+    # all successes / none: the bounds are exactly 1 and 0, never 1 - 1e-16 (a gold recall of 1.0 is inside)
+    assert wilson_interval(n, n)[1] == 1.0 and wilson_interval(0, n)[0] == 0.0
+    for k in range(0, n + 1, max(1, n // 7)):
+        lo, hi = wilson_interval(k, n)
+        assert 0.0 <= lo <= k / n <= hi <= 1.0
