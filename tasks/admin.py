@@ -21,6 +21,7 @@ from tasks.models import (
     Assignment,
     Box,
     Frame,
+    FrameImage,
     Project,
     Proposal,
     ReferenceBox,
@@ -158,9 +159,35 @@ class SceneAdmin(admin.ModelAdmin):
         self.message_user(request, f"{made} task(s) created", messages.SUCCESS)
 
 
+class FrameImageInline(admin.TabularInline):
+    """The frame's camera images as imported: read-only, each with a link to the image."""
+
+    model = FrameImage
+    extra = 0
+    can_delete = False
+    fields = ("camera", "size", "content_type", "byte_size", "view")
+    readonly_fields = fields
+
+    def has_add_permission(self, request, obj=None):
+        return False
+
+    def has_change_permission(self, request, obj=None):
+        return False
+
+    @admin.display(description="size (px)")
+    def size(self, obj):
+        return f"{obj.width} x {obj.height}"
+
+    @admin.display(description="image")
+    def view(self, obj):
+        return format_html('<a href="{}" target="_blank">open</a>',
+                           reverse("review:frame_image", args=[obj.frame_id, obj.camera]))
+
+
 @admin.register(Frame)
 class FrameAdmin(ReadOnlyAdmin):
     list_display = ("scene", "index", "frame_id", "point_count", "payload_kb", "timestamp_s")
+    inlines = [FrameImageInline]
     list_filter = ("scene__project", "scene")
     search_fields = ("frame_id", "scene__name")
     list_select_related = ("scene",)

@@ -10,13 +10,15 @@ Layouts written under OUT:
   kitti-tracking  label_02/SSSS.txt, calib/SSSS.txt (tracking devkit keys), scenes.csv
   kitti-object    label_2/NNNNNN.txt, calib/NNNNNN.txt (object benchmark keys), frames.csv
   json            SCENE.json (``sane-scene``) with the points under points/SCENE/ (or, with
-                  link_points, referring to the stored point files when storage is local)
+                  link_points, referring to the stored point files when storage is local) and the
+                  frames' camera images under images/SCENE/ (its ``images`` lists)
 Scene and frame numbers keep the source's own (``0006``, ``000042``) when they are numbers and
 unique; otherwise they are numbered in order and the CSV maps them back.
 Everything is read and checked before the first file is written. A whole-project KITTI export skips the
 scenes KITTI files cannot be written for (no camera calibration) and lists them in the summary's ``skipped``.
 The calib files keep the IMU -> LiDAR transform (``Tr_imu_velo``) when it was imported, so an export put
-beside its velodyne/ and oxts/ re-imports with the same poses.
+beside its velodyne/ and oxts/ re-imports with the same poses. A frame imported with camera images but no
+KITTI calibration (a JSON scene) gets its camera's: P2 its projection, Tr_velo_to_cam its cam_from_lidar.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from sane.io.files import atomic_write
 from sane.qa import match_boxes
 from sane.scene import Calibration, Labels
 from sane.scene import Frame as EngineFrame
+from sane.scene import FrameImage as EngineFrameImage
 from sane.scene import Scene as EngineScene
 from tasks.actions.frames import load_frame_points
 from tasks.models import AnnotationTask, DontCareRegion, Frame, Project, Scene
@@ -49,12 +52,27 @@ FORMATS = ("kitti-object", "kitti-tracking", "json")
 LINK_IOU = 0.3  # a track crosses a task boundary when its boxes overlap this much
 
 
+def _image_calibration(frame: Frame) -> Calibration | None:
+    """A frame without an imported calibration but with camera images (a JSON scene): the camera
+    ``image_2`` (else the first by name) as KITTI's camera 2: P2 = its projection, R0_rect = I,
+    Tr_velo_to_cam = its cam_from_lidar, image size = its size."""
+    rows = sorted(frame.images.all(), key=lambda r: (r.camera != "image_2", r.camera))
+    if not rows:
+        return None
+    try:
+        cam = rows[0].camera_model()
+    except InputError as exc:
+        raise InputError(f"frame {frame} has a malformed camera {rows[0].camera!r} ({exc.reason})") from None
+    return Calibration(cam.cam_from_lidar.copy(), cam.projection.copy(), (cam.width, cam.height))
+
+
 def calibration_of(frame: Frame) -> Calibration | None:
     """Frame.calib JSON {rect_from_velo (16), P2 (12), image_size[, velo_from_imu (16)]} -> Calibration
-    (the IMU -> LiDAR transform, when imported, as ``extra["Tr_imu_velo"]``)."""
+    (the IMU -> LiDAR transform, when imported, as ``extra["Tr_imu_velo"]``); a frame imported without
+    one but with camera images gets its camera's (``_image_calibration``)."""
     c = frame.calib
     if not c:
-        return None
+        return _image_calibration(frame)
     try:
         rect = np.asarray(c["rect_from_velo"], dtype=np.float64).reshape(4, 4)
         p2 = np.asarray(c["P2"], dtype=np.float64).reshape(3, 4)
@@ -285,7 +303,8 @@ def export_project(project: Project, fmt: str, out_dir, scenes=None, link_points
                     raise InputError("link_points needs local storage; export with the points instead") from None
             frames = [EngineFrame(sl.scene.name, f.index, f.frame_id, functools.partial(load_frame_points, f),
                                   labels=sl.labels[f.index], pose=f.pose_array(), timestamp=f.timestamp,
-                                  calib=calibration_of(f), source=source.get(f.index, ""))
+                                  calib=calibration_of(f) if f.calib else None, source=source.get(f.index, ""),
+                                  images=_json_images(f, os.path.join(out_dir, "images", slug)))
                       for f in sl.frames]
             engine = EngineScene(sl.scene.name, sl.scene.layout, frames, source=sl.scene.source)
             os.makedirs(out_dir, exist_ok=True)
@@ -300,6 +319,20 @@ def export_project(project: Project, fmt: str, out_dir, scenes=None, link_points
     summary["frames"] = sum(s["frames"] for s in summary["scenes"])
     summary["boxes"] = sum(s["boxes"] for s in summary["scenes"])
     return summary
+
+
+def _json_images(frame: Frame, folder: str) -> list[EngineFrameImage]:
+    """The frame's stored images written under ``folder`` (``FRAMEID_CAMERA.png|jpg``), for the JSON
+    scene to name (relative to its own folder)."""
+    out = []
+    for row in sorted(frame.images.all(), key=lambda r: r.camera):
+        ext = ".jpg" if row.content_type == "image/jpeg" else ".png"
+        path = os.path.join(folder, f"{_slug(frame.frame_id)}_{row.camera}{ext}")
+        os.makedirs(folder, exist_ok=True)
+        with default_storage.open(row.file.name, "rb") as fh:
+            atomic_write(path, fh.read())
+        out.append(EngineFrameImage(row.camera_model(), path))
+    return out
 
 
 def _write_index(out_dir: str, name: str, head, rows, summary) -> None:

@@ -2,6 +2,7 @@
 
 from django.urls import path
 
+from tasks import review_media as media
 from tasks import review_views as v
 
 app_name = "review"
@@ -17,5 +18,6 @@ urlpatterns = [
     path("box/<int:pk>/accept/", v.accept_box, name="accept_box"),
     path("box/<int:pk>/reject/", v.reject_box, name="reject_box"),
     path("box/<int:pk>/fix/", v.fix_box, name="fix_box"),
-    path("frame/<int:pk>/points", v.frame_points, name="frame_points"),
+    path("frame/<int:pk>/points", media.frame_points, name="frame_points"),
+    path("frame/<int:pk>/images/<str:camera>/", media.frame_image, name="frame_image"),
 ]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from django.contrib import messages
 from django.contrib.admin.views.decorators import staff_member_required
-from django.core.files.storage import default_storage
 from django.db.models import Count, Q
 from django.http import HttpResponse, HttpResponseBadRequest, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
@@ -20,11 +19,11 @@ from django.views.decorators.http import require_POST
 from sane.errors import InputError
 from tasks import qa
 from tasks.actions import qa as qa_actions
-from tasks.actions.frames import ensure_payload
 from tasks.configurations import configuration_name
 from tasks.models import AnnotationTask, Annotator, Box, ConsensusBox, Frame, Project, ReferenceBox
 from tasks.reports import FORMATS, build_report, to_html_fragment
 from tasks.reports import render as render_report
+from tasks.review_media import review_images
 
 # one colour per worker on the review canvas (the consensus is drawn white, the reference red)
 WORKER_COLOURS = ("#4fb3ff", "#ff8a4f", "#d36bd0", "#e8d44d", "#6be3d6", "#a0a0ff", "#ffb3d9", "#c8a27a")
@@ -246,20 +245,9 @@ def frame_data(request, pk: int, index: int):
     return JsonResponse({"frame": {"id": frame.pk, "index": frame.index, "frame_id": frame.frame_id,
                                    "points_url": reverse("review:frame_points", args=[frame.pk]),
                                    "gold": bool(reference)},
+                         "images": review_images(frame),
                          "report": report.pk if report else None,
                          "workers": workers, "consensus": consensus, "reference": reference})
-
-
-@staff_member_required
-def frame_points(request, pk: int):
-    """The frame's compact point payload (gzip; the page decompresses it itself)."""
-    frame = get_object_or_404(Frame, pk=pk)
-    name = ensure_payload(frame)
-    with default_storage.open(name, "rb") as fh:
-        blob = fh.read()
-    response = HttpResponse(blob, content_type="application/octet-stream")
-    response["Cache-Control"] = "private, max-age=3600"
-    return response
 
 
 # --- decisions ------------------------------------------------------------------------------------

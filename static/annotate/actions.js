@@ -94,6 +94,8 @@ export const ACTIONS = {
   // View
   colorMode: (app) => app.settingsPanel.change({ color_mode: app.settings.color_mode === "height" ? "intensity" : "height" }),
   pointSize: (app, step) => app.settingsPanel.change({ point_size: Math.min(8, Math.max(0.5, app.settings.point_size + step * 0.5)) }),
+  cameraPoints: (app) => app.camera.togglePoints(),
+  cameraPanel: (app) => app.camera.toggleHidden(),
   toggleProposals: (app) => app.settingsPanel.change({ show_proposals: !app.settings.show_proposals }),
   settings: () => openOverlay("settings"),
   help: (app) => openHelp(app.features),

@@ -10,6 +10,7 @@
 //   submit.js     submitting, and what the crowd side answers
 //   session.js    save status, read-only, sync results, one tab at a time, activity events
 //   ui.js         busy line, toasts, overlays, the help
+//   camera_panel.js  the camera image under the views (frames with images), a click there one-clicks
 //
 // Every change of a box goes through write(): the local store shows it at once, the sync queue
 // saves it (versioned, retried, kept across a tab close), and the history can undo it. Every user
@@ -23,6 +24,7 @@
 import { ApiError, Api } from "../common/api.js";
 import { wrapYaw } from "../common/geometry.js";
 import { bindToolbar, Keys, runAction } from "./actions.js";
+import { CameraDock } from "./camera_panel.js";
 import { Frames } from "./frames.js";
 import { hintLine } from "./hotkeys.js";
 import { Interactions } from "./interact.js";
@@ -63,6 +65,7 @@ export class App {
     this.settingsPanel = new SettingsPanel(this);
     this.submitFlow = new SubmitFlow(this);
     this.session = new Session(this);
+    this.camera = new CameraDock(this);
     let resolveReady;
     this.ready = new Promise((r) => { resolveReady = r; });
     this.resolveReady = resolveReady;
@@ -106,6 +109,7 @@ export class App {
     await this.frames.show(first, { prefetch: false }); // nothing else loads until the first frame is on screen
     await this.viewer.nextRender();
     this.metrics.first_render_ms = performance.now();
+    this.camera.start(); // the camera image loads after the first render, never before
     this.frames.prefetchAround(first);
     if (!localStorage.getItem("sane:help-seen")) { openHelp(this.features); localStorage.setItem("sane:help-seen", "1"); }
     this.resolveReady(this.metrics);
@@ -121,6 +125,7 @@ export class App {
     this.settingsPanel.bind();
     this.submitFlow.bind();
     this.sidebar.bind();
+    this.camera.bind();
   }
 
   async retrying(fn) {
@@ -253,6 +258,7 @@ export class App {
     this.viewer.highlight(inside);
     this.sidebar.render(boxes, sel, inside.length);
     this.proposals.render();
+    this.camera.render(boxes, sel);
     this.showHints(!!sel);
     $("btn-undo").disabled = !this.history.canUndo();
     $("btn-redo").disabled = !this.history.canRedo();

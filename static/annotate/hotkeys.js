@@ -40,6 +40,8 @@ export const HOTKEYS = [
   { group: "View", keys: ["M"], action: "colorMode", text: "Colour points by height / intensity" },
   { group: "View", keys: ["+", "−"], action: "pointSize", text: "Bigger / smaller points" },
   { group: "View", keys: ["P"], action: "toggleProposals", feature: "proposals", text: "Show / hide proposals" },
+  { group: "View", keys: ["Y"], action: "cameraPoints", text: "LiDAR points over the camera image, coloured by depth (frames with an image)" },
+  { group: "View", keys: ["Shift+I"], action: "cameraPanel", text: "Hide / show the camera image (frames with an image; a click on it boxes the object there)" },
   { group: "View", keys: ["O"], action: "settings", text: "Settings (point size, colours, and the options of the tools this task has)" },
   { group: "View", keys: ["?"], action: "help", text: "This help" },
   { group: "Finish", keys: ["Ctrl+Enter"], action: "submit", text: "Submit (every frame must have been visited)" },
@@ -93,8 +95,10 @@ export function actionFor(ev) {
   if (lower === "j") return ["nextProposal", shift ? -1 : 1];
   if (lower === "u") return [shift ? "bestSize" : "sizeToTrack"];
   if (lower === "k") return [shift ? "confirmInterpolated" : "interpolate"];
+  if (lower === "i") return [shift ? "cameraPanel" : "editTrack"];
+  if (lower === "y") return ["cameraPoints"];
   const simple = { c: "modeOneClick", b: "modeDraw", v: "modeSelect", z: "focus", g: "refit", h: "height",
-                   i: "editTrack", l: "lock", x: "delete", n: "nextFrame", t: "retrack", m: "colorMode", o: "settings" };
+                   l: "lock", x: "delete", n: "nextFrame", t: "retrack", m: "colorMode", o: "settings" };
   if (lower in simple) return [simple[lower]];
   return null;
 }

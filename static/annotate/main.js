@@ -12,6 +12,8 @@ window.saneTool = {
   metrics: app.metrics,
   project: (view, x, y, z) => app.viewer.project(view, x, y, z),
   flush: () => app.sync.flush(),
+  camera: () => app.camera.debug(),
+  imageToClient: (u, v) => app.camera.panel.toClient(u, v),
   state: () => ({
     frame: app.frame,
     mode: app.mode,

@@ -55,18 +55,51 @@ export class BoxTools {
     if (timing && timing.responseStart) metrics.oneclick_wait_ms.push(timing.responseStart - timing.requestStart);
     performance.clearResourceTimings();
     if (!res.ok) { app.action("click", null, { found: false }); toast(`One-click: ${res.reason}.`); return; }
+    this.addOneClickBox(res, frame, join);
+    await app.viewer.nextRender();
+    metrics.oneclick_ms.push(performance.now() - t0);
+    metrics.oneclick_server_ms.push(res.ms);
+  }
+
+  // The box of a one-click answer (the point cloud's or the image's): one undo step, one "click" action.
+  addOneClickBox(res, frame, join, data = {}) {
+    const app = this.app;
     const cls = join ? join.class_name : res.class_name && app.ontology.includes(res.class_name) ? res.class_name : app.lastClass;
     const free = join && !app.store.byTrack(frame, join.track_id); // still free (nothing made meanwhile)
     const uid = app.create({ frame, track_id: free ? join.track_id : app.store.nextTrackId(), class_name: cls, source: "one_click",
                              locked: false, deleted: false, interpolated: false, box: res.box }, "one-click");
-    if (uid) app.action("click", uid);
+    if (uid) app.action("click", uid, data);
     if (uid && free) {
       app.joinTrack = null;
       toast(`Joined track #${join.track_id}${res.track_size ? ` with its size ${res.track_size.map((v) => v.toFixed(2)).join(" × ")} m` : ""}.`);
     }
-    await app.viewer.nextRender();
-    metrics.oneclick_ms.push(performance.now() - t0);
-    metrics.oneclick_server_ms.push(res.ms);
+    return uid;
+  }
+
+  // A click in the camera image (pixel [u, v] of the original image): the server casts the pixel's ray
+  // into the points and one-clicks the first object along it; the same box, messages and undo as above.
+  async imageClickAt(camera, pixel) {
+    const app = this.app;
+    if (!app.writable()) return;
+    if (!app.features.has("oneclick")) { toast("One-click is not part of this task: draw boxes with B."); return; }
+    const frame = app.frame;
+    const join = app.joinTrack && !app.store.byTrack(frame, app.joinTrack.track_id) ? app.joinTrack : null;
+    const body = { camera, pixel: pixel.map((v) => Math.round(v * 10) / 10) };
+    busy("One-click…");
+    let res;
+    try {
+      res = await app.api.post(`frames/${frame}/image-click/`, join ? { ...body, track_id: join.track_id } : body);
+    } catch (err) {
+      busy(null);
+      toast(err instanceof NetworkError ? "One-click needs the server (offline). Draw the box with B instead." : err.message, "error");
+      return;
+    }
+    busy(null);
+    if (!res.ok) { app.action("click", null, { found: false, camera }); toast(`One-click: ${res.reason}.`); return; }
+    const p = res.click;
+    const hit = p && app.store.live(frame).find((b) => contains(b.box, p[0], p[1], p[2], 0.05));
+    if (hit) { app.select(hit.uid); toast(`Already boxed: ${hit.class_name} #${hit.track_id}.`); return; }
+    this.addOneClickBox(res, frame, join || (p ? this.trackToJoin(p) : null), { camera });
   }
 
   // The track a one-click at point p joins: the one the worker selected on another frame (app.joinTrack),

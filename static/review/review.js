@@ -8,6 +8,7 @@ import { Api } from "../common/api.js";
 import { boxEdges } from "../common/boxes3d.js";
 import { footprintContains, footprintCorners, fromBox, handlePoint, wrapYaw } from "../common/geometry.js";
 import { decodePayload } from "../common/payload.js";
+import { mountCamera } from "./review_camera.js";
 
 const root = document.getElementById("review-viewer");
 const bev = document.getElementById("review-bev");
@@ -87,6 +88,7 @@ function drawBev() {
     }
   }
   for (const [k, v] of Object.entries(drawn)) root.dataset[`drawn${k[0].toUpperCase()}${k.slice(1)}`] = v;
+  if (camera) camera.draw();
   return drawn;
 }
 
@@ -255,7 +257,7 @@ document.querySelectorAll("#consensus-table tr[data-box-id]").forEach((tr) =>
 
 // --- 3D view ---------------------------------------------------------------------------------------
 const holder = document.getElementById("review-3d");
-let three = null;
+let three = null, camera = null;
 function setup3d() {
   if (!holder || !window.WebGLRenderingContext) return null;
   try {
@@ -314,6 +316,7 @@ async function main() {
     drawBev();
     three = setup3d();
     if (three) { aim3d(); draw3d(); }
+    camera = mountCamera(api, () => state, show); // the camera image (if any) after the points
     document.body.dataset.reviewReady = "1";
   } catch (err) {
     root.dataset.error = err.message;
@@ -322,5 +325,5 @@ async function main() {
   }
 }
 
-window.saneReview = { state, toScreen, headingHandle, select, drawBev };
+window.saneReview = { state, toScreen, headingHandle, select, drawBev, camera: () => (camera && camera.panel ? camera.panel.debug() : null) };
 main();

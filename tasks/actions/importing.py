@@ -1,13 +1,14 @@
 """Scene import: engine scenes -> Scene, Frame, ReferenceBox rows and stored files, all or nothing.
 
-A scene is identified by a content hash of its frames (point bytes, poses and labels), so importing
-the same data twice is a no-op, and a broken file stops that scene with the file and the reason,
-leaving no rows and no stored files behind.
+A scene is identified by a content hash of its frames (point bytes, poses, labels; camera images when
+it has them), so importing the same data twice is a no-op, and a broken file stops that scene with the
+file and the reason, leaving no rows and no stored files behind.
 
 Limits (settings ``SANE_MAX_POINTS_PER_FRAME``, ``SANE_MAX_POINT_FILE_BYTES``) are checked before a
 point file is read whole (``import_limits`` -> ``sane.io.ReadLimits``; read folders with
 ``load_for_import``), and a JSON scene may name only files inside its own folder. The import checks
-both again on every scene it is given (synthetic ones and folders read elsewhere included).
+both again on every scene it is given (synthetic ones and folders read elsewhere included). Camera
+images (``Frame.images``) are checked and stored the same way (``tasks.actions.image_import``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from sane.io.json_scene import inside_folder
 from sane.payload import encode_payload
 from sane.scene import Scene as EngineScene
 from tasks.actions.frames import points_to_bytes, save_file
+from tasks.actions.image_import import check_frame_images, images_digest, store_frame_images
 from tasks.models import DontCareRegion, Frame, Project, Proposal, ReferenceBox, Scene
 
 LABEL_MODES = ("reference", "proposals", "ignore")
@@ -83,6 +85,13 @@ def calib_to_json(calib) -> dict | None:
     return out
 
 
+def _json_folder(scene: EngineScene) -> str | None:
+    """The folder a JSON scene's files (points and images) must lie in; None for the other layouts."""
+    if scene.layout != "json" or not scene.source or not os.path.isfile(scene.source):
+        return None
+    return os.path.dirname(os.path.abspath(scene.source))
+
+
 def _frame_digest(frame, points: np.ndarray) -> bytes:
     h = hashlib.sha256()
     h.update(frame.frame_id.encode())
@@ -114,11 +123,14 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
     _check_json_sources(scene)
     loaded = []
     digest = hashlib.sha256(f"{scene.layout}|{scene.scene_id}|{labels}".encode())
+    folder = _json_folder(scene)
     for frame in scene.frames:
-        points = _validate_points(frame.points, frame.source or f"{scene.scene_id}/{frame.frame_id}",
-                                  limits)
+        where = frame.source or f"{scene.scene_id}/{frame.frame_id}"
+        points = _validate_points(frame.points, where, limits)
+        images = check_frame_images(frame, where, folder)
         digest.update(_frame_digest(frame, points))
-        loaded.append((frame, points))
+        digest.update(images_digest(images))
+        loaded.append((frame, points, images))
         frame.drop_points()
         if progress:
             progress(1)
@@ -137,7 +149,7 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
                 project=project, name=_unique_name(project, scene.scene_id), source=scene.source or scene.scene_id,
                 layout=scene.layout, source_key=key, has_poses=scene.has_poses, frame_count=len(loaded),
             )
-            for position, (frame, points) in enumerate(loaded):
+            for position, (frame, points, images) in enumerate(loaded):
                 written.append(save_file(f"points/scene-{row.pk}/{position:06d}.bin", points_to_bytes(points)))
                 blob, info = encode_payload(points)
                 written.append(save_file(f"payloads/scene-{row.pk}/{position:06d}.sanepts.gz", blob))
@@ -148,6 +160,7 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
                     payload_file=written[-1], payload_bytes=info["bytes"],
                 )
                 _store_labels(frame_row, frame.labels, labels)
+                store_frame_images(frame_row, position, images, written)
     except BaseException:
         for name in written:
             default_storage.delete(name)

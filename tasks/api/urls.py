@@ -2,7 +2,7 @@
 
 from django.urls import path
 
-from tasks.api import views
+from tasks.api import image_views, views
 
 A = "assignments/<int:pk>/"
 F = A + "frames/<int:index>/"
@@ -11,7 +11,9 @@ urlpatterns = [
     path(A, views.AssignmentDetail.as_view(), name="api-assignment"),
     path(F + "points", views.FramePoints.as_view(), name="api-frame-points"),
     path(F + "proposals/", views.FrameProposals.as_view(), name="api-frame-proposals"),
+    path(F + "images/<str:camera>/", image_views.FrameImage.as_view(), name="api-frame-image"),
     path(F + "oneclick/", views.OneClick.as_view(), name="api-oneclick"),
+    path(F + "image-click/", image_views.ImageClick.as_view(), name="api-image-click"),
     path(F + "refit/", views.Refit.as_view(), name="api-refit"),
     path(F + "estimate-height/", views.EstimateHeight.as_view(), name="api-estimate-height"),
     path(F + "track/", views.Track.as_view(), name="api-track"),

@@ -25,6 +25,7 @@ from sane.errors import InputError
 from tasks.actions import annotation as act
 from tasks.actions import precompute
 from tasks.actions.frames import ensure_payload
+from tasks.actions.images import image_list
 from tasks.api import serializers as s
 from tasks.api.errors import PayloadTooLarge, StrictJSONParser, flat_detail
 from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
@@ -67,8 +68,12 @@ class AssignmentAPIView(APIView):
         return ser.validated_data
 
 
+def _image_url(assignment, frame):
+    return lambda row: reverse("tasks:api-frame-image", args=[assignment.pk, frame.index, row.camera])
+
+
 def assignment_payload(request, assignment) -> dict:
-    frames = act.assignment_frames(assignment)
+    frames = act.assignment_frames(assignment).prefetch_related("images")
     return {
         "id": assignment.pk,
         "status": assignment.status,
@@ -79,7 +84,8 @@ def assignment_payload(request, assignment) -> dict:
         "frame_end": assignment.task.frame_end,
         "frames": [{"index": f.index, "frame_id": f.frame_id, "timestamp": f.timestamp, "point_count": f.point_count,
                     "payload_bytes": f.payload_bytes,
-                    "points_url": reverse("tasks:api-frame-points", args=[assignment.pk, f.index])} for f in frames],
+                    "points_url": reverse("tasks:api-frame-points", args=[assignment.pk, f.index]),
+                    "images": image_list(f, _image_url(assignment, f))} for f in frames],
         "ontology": list(assignment.task.scene.project.ontology or []),
         "tool_config": assignment.tool_config,
         "configuration": configuration_name(assignment.tool_config),

@@ -5,6 +5,7 @@ Boxes everywhere use the engine's layout [x, y, z, l, w, h, yaw] in the frame's 
 """
 
 from tasks.models.geometry import BoxGeometry
+from tasks.models.images import FrameImage
 from tasks.models.qa import ConsensusBox, QAReport
 from tasks.models.scenes import (
     DontCareRegion,
@@ -30,6 +31,7 @@ __all__ = [
     "DontCareRegion",
     "Experiment",
     "Frame",
+    "FrameImage",
     "PrecomputeRun",
     "Project",
     "Proposal",

@@ -61,6 +61,7 @@ from tasks.actions.annotation.engine import (
 )
 from tasks.actions.annotation.errors import AnnotationError, Closed, Conflict, FeatureDisabled, NotFound
 from tasks.actions.annotation.events import clean_events, record_events
+from tasks.actions.annotation.images import clean_pixel, frame_image_for, image_click_at, image_of
 from tasks.actions.annotation.settings import (
     SETTING_RULES,
     TRACKERS,
@@ -86,5 +87,6 @@ __all__ = [
     "FeatureDisabled", "NotFound",
     "clean_events", "record_events", "SETTING_RULES", "TRACKERS", "clean_settings", "default_settings",
     "save_tool_settings", "tool_settings", "submit", "IDLE_AFTER_S", "active_seconds", "object_times",
-    "timing_summary", "warm_frame", "check_track_size",
+    "timing_summary", "warm_frame", "check_track_size", "clean_pixel", "frame_image_for", "image_click_at",
+    "image_of",
 ]

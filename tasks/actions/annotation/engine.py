@@ -48,11 +48,20 @@ def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dic
     (no track named, or the track has no other box: one-click's own size)."""
     require_feature(assignment, "oneclick")
     frame = frame_in_range(assignment, frame_index)
+    return oneclick_answer(assignment, frame, lambda ctx, prm: one_click(ctx, click, prm), overrides, track_id)
+
+
+def oneclick_answer(assignment: Assignment, frame: Frame, run, overrides: dict | None = None, track_id=None,
+                    record: dict | None = None) -> dict:
+    """One-click's answer around an engine call ``run(ctx, params) -> OneClickResult`` on ``frame``
+    (the caller checked the feature and the frame): the track's size when ``track_id`` names one,
+    the class kept only when in the ontology, the time, and the ``oneclick`` event (``record`` adds
+    to its data). The image click (``tasks.actions.annotation.images``) shares it."""
     track_id = None if track_id is None else clean_track_id(track_id)
     started = time.perf_counter()
     cold = not _is_cached(frame)
     ctx = frame_context(frame)
-    result = one_click(ctx, click, oneclick_params(assignment, overrides))
+    result = run(ctx, oneclick_params(assignment, overrides))
     out = result.to_dict()
     out.pop("indices")
     out["point_count"] = int(result.indices.size)
@@ -67,7 +76,7 @@ def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dic
     if out["class_name"] is not None and out["class_name"] not in (assignment.task.scene.project.ontology or []):
         out["class_name"] = None
     _record(assignment, "oneclick", frame, data={"ok": result.ok, "reason": result.reason, "ms": out["ms"],
-                                                 "cold": cold})
+                                                 "cold": cold, **(record or {})})
     return out
 
 

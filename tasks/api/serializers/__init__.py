@@ -52,6 +52,11 @@ from tasks.api.serializers.fields import (
     MethodField,
     seven,
 )
+from tasks.api.serializers.images import (
+    FrameImageInfoSerializer,
+    ImageClickRequestSerializer,
+    ImageClickResponseSerializer,
+)
 from tasks.api.serializers.sync import (
     EventBatchSerializer,
     EventSerializer,
@@ -85,7 +90,10 @@ __all__ = [
     "EventsResponseSerializer",
     "FrameBoxInputSerializer",
     "FrameBoxSerializer",
+    "FrameImageInfoSerializer",
     "FrameInfoSerializer",
+    "ImageClickRequestSerializer",
+    "ImageClickResponseSerializer",
     "InterpolateRequestSerializer",
     "InterpolateResponseSerializer",
     "LimitsSerializer",

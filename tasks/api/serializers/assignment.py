@@ -7,6 +7,7 @@ from rest_framework import serializers
 from tasks.actions.annotation import FEATURES, SETTING_RULES, TRACKERS
 from tasks.api.errors import StrictBooleanField, StrictFieldsMixin, StrictFloatField
 from tasks.api.serializers.fields import MethodField, seven
+from tasks.api.serializers.images import FrameImageInfoSerializer
 
 
 class FrameInfoSerializer(serializers.Serializer):
@@ -16,6 +17,7 @@ class FrameInfoSerializer(serializers.Serializer):
     point_count = serializers.IntegerField()
     payload_bytes = serializers.IntegerField()
     points_url = serializers.CharField()
+    images = FrameImageInfoSerializer(many=True, help_text="the frame's camera images ([] when none)")
 
 
 class SettingsSerializer(StrictFieldsMixin, serializers.Serializer):
