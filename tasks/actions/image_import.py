@@ -5,17 +5,19 @@ decoded, PNG or JPEG, the camera's size; a JSON scene's images inside its own fo
 unique in the frame and fit for a URL). The file's bytes are stored as read, under
 ``images/scene-<pk>/<position>_<camera>.png|jpg``, through the same storage as the points; the SHA-256
 taken at the check is compared when the file is stored, so a file that changed in between fails the
-import (which then removes everything it wrote). The image digest joins the scene's content key only for
-frames that have images, so scenes without images keep the key they always had.
+import (which then removes everything it wrote). Images are not part of the scene's content key: the same points
+imported again add the images their frames lack (``add_missing_images``).
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import re
 from dataclasses import dataclass
+
+from django.core.files.storage import default_storage
+from django.db import transaction
 
 from sane.camera import Camera
 from sane.errors import InputError
@@ -74,11 +76,26 @@ def check_frame_images(frame, where: str, folder: str | None = None) -> list[Che
     return out
 
 
-def images_digest(images: list[CheckedImage]) -> bytes:
-    """What the images add to the scene's content key (nothing for a frame without images)."""
-    if not images:
-        return b""
-    return json.dumps([[i.camera.to_dict(), i.sha256] for i in images], sort_keys=True).encode()
+def add_missing_images(scene, loaded) -> int:
+    """Store the checked images whose (frame, camera) the already-imported ``scene`` lacks; ``loaded``:
+    (engine frame, points, checked images) per frame position, as the import read them. All or
+    nothing, like an import. Returns how many were added."""
+    have = set(FrameImage.objects.filter(frame__scene=scene).values_list("frame__index", "camera"))
+    rows = {f.index: f for f in scene.frames.all()}
+    written: list[str] = []
+    added = 0
+    try:
+        with transaction.atomic():
+            for position, (_, _, images) in enumerate(loaded):
+                missing = [i for i in images if (position, i.camera.name) not in have]
+                if missing and position in rows:
+                    store_frame_images(rows[position], position, missing, written)
+                    added += len(missing)
+    except BaseException:
+        for name in written:
+            default_storage.delete(name)
+        raise
+    return added
 
 
 def store_frame_images(frame_row: Frame, position: int, images: list[CheckedImage], written: list[str]) -> None:

@@ -1,8 +1,10 @@
 """Scene import: engine scenes -> Scene, Frame, ReferenceBox rows and stored files, all or nothing.
 
-A scene is identified by a content hash of its frames (point bytes, poses, labels; camera images when
-it has them), so importing the same data twice is a no-op, and a broken file stops that scene with the
-file and the reason, leaving no rows and no stored files behind.
+A scene is identified by a content hash of its frames (point bytes, poses, labels), so importing the
+same data twice is a no-op, and a broken file stops that scene with the file and the reason, leaving no
+rows and no stored files behind. Camera images are not part of that key: a scene imported before its
+images were there (or before the platform read them) gets them when imported again, each frame's
+missing cameras added, those it has kept (``ImportResult.images_added``).
 
 Limits (settings ``SANE_MAX_POINTS_PER_FRAME``, ``SANE_MAX_POINT_FILE_BYTES``) are checked before a
 point file is read whole (``import_limits`` -> ``sane.io.ReadLimits``; read folders with
@@ -29,7 +31,7 @@ from sane.io.json_scene import inside_folder
 from sane.payload import encode_payload
 from sane.scene import Scene as EngineScene
 from tasks.actions.frames import points_to_bytes, save_file
-from tasks.actions.image_import import check_frame_images, images_digest, store_frame_images
+from tasks.actions.image_import import add_missing_images, check_frame_images, store_frame_images
 from tasks.models import DontCareRegion, Frame, Project, Proposal, ReferenceBox, Scene
 
 LABEL_MODES = ("reference", "proposals", "ignore")
@@ -41,6 +43,7 @@ class ImportResult:
     created: bool
     name: str
     error: str = ""
+    images_added: int = 0
 
 
 def import_limits() -> ReadLimits:
@@ -129,7 +132,6 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
         points = _validate_points(frame.points, where, limits)
         images = check_frame_images(frame, where, folder)
         digest.update(_frame_digest(frame, points))
-        digest.update(images_digest(images))
         loaded.append((frame, points, images))
         frame.drop_points()
         if progress:
@@ -139,7 +141,7 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
     key = digest.hexdigest()[:40]
     existing = Scene.objects.filter(project=project, source_key=key).first()
     if existing:
-        return ImportResult(existing, False, existing.name)
+        return ImportResult(existing, False, existing.name, images_added=add_missing_images(existing, loaded))
 
     # 2. write files, then rows in one transaction; remove the files if anything fails
     written: list[str] = []

@@ -73,6 +73,42 @@ def test_import_stores_each_image_as_read(cam_scene, media_dir):
     assert Scene.objects.count() == 1 and FrameImage.objects.count() == 2 and sorted(stored_files(media_dir)) == before
 
 
+def test_images_join_a_scene_imported_before_it_had_them(tmp_path, media_dir, capsys):
+    path = json_scene(tmp_path / "scene")
+    doc = json.loads(path.read_text())
+    with_images = json.dumps(doc)
+    for frame in doc["frames"]:
+        frame.pop("images")
+    path.write_text(json.dumps(doc))
+    scene = _import(path)
+    assert FrameImage.objects.count() == 0
+    path.write_text(with_images)  # the same points, now with their camera images
+    call_command("import_scenes", "--project", "p", str(path), verbosity=0)
+    assert "2 camera image(s) added" in capsys.readouterr().out
+    assert Scene.objects.get() == scene and FrameImage.objects.filter(frame__scene=scene).count() == 2
+    before = sorted(stored_files(media_dir))
+    call_command("import_scenes", "--project", "p", str(path), verbosity=0)  # nothing new: no change
+    assert "(no change)" in capsys.readouterr().out
+    assert FrameImage.objects.count() == 2 and sorted(stored_files(media_dir)) == before
+
+
+def test_a_broken_image_added_to_a_known_scene_stores_nothing(tmp_path, media_dir):
+    path = json_scene(tmp_path / "scene")
+    doc = json.loads(path.read_text())
+    with_images = json.dumps(doc)
+    for frame in doc["frames"]:
+        frame.pop("images")
+    path.write_text(json.dumps(doc))
+    _import(path)
+    before = sorted(stored_files(media_dir))
+    path.write_text(with_images)
+    image = tmp_path / "scene" / "images" / "000001.png"
+    image.write_bytes(image.read_bytes()[:-40])  # truncated
+    with pytest.raises(CommandError, match="000001.png"):
+        call_command("import_scenes", "--project", "p", str(path), verbosity=0)
+    assert FrameImage.objects.count() == 0 and sorted(stored_files(media_dir)) == before
+
+
 def test_a_jpeg_scene_is_stored_as_jpeg(tmp_path, media_dir):
     _import(json_scene(tmp_path / "scene", frames=1, fmt="JPEG"))
     row = FrameImage.objects.get()

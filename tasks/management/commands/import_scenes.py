@@ -49,6 +49,9 @@ class Command(BaseCommand):
                 self.stderr.write(f"FAILED {r.name}: {r.error}")
             elif r.created:
                 self.stdout.write(f"imported scene {r.scene.pk} {r.name!r}: {r.scene.frame_count} frames")
+            elif r.images_added:
+                self.stdout.write(f"already imported: scene {r.scene.pk} {r.name!r}: {r.images_added} camera "
+                                  "image(s) added")
             else:
                 self.stdout.write(f"already imported: scene {r.scene.pk} {r.name!r} (no change)")
         if failed:
