@@ -30,7 +30,7 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
         "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
 SCREENSHOT_ENV = "SANE_SCREENSHOT_DIR"
 SEQUENCE = "0006"
-SYNTHETIC_FRAMES = 2
+SYNTHETIC_FRAMES = 5  # the track tools (backward carry, carry to the end, interpolation) need 5
 
 
 def _missing(msg: str):
