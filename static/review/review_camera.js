@@ -28,15 +28,15 @@ export function mountCamera(api, getState, show) {
 
   function boxes() {
     const s = getState(), out = [];
-    if (show("show-reference")) for (const r of s.data.reference) out.push({ box: r.box, color: "#ff4040", dashed: true });
-    if (show("show-workers")) for (const w of s.data.workers) for (const b of w.boxes) out.push({ box: b.box, color: w.colour, width: 1 });
+    if (show("show-reference")) for (const r of s.data.reference) out.push({ box: r.box, color: "#ff4040", dashed: true, kind: "reference" });
+    if (show("show-workers")) for (const w of s.data.workers) for (const b of w.boxes) out.push({ box: b.box, color: w.colour, width: 1, kind: `worker:${w.key}` });
     if (show("show-consensus")) {
       for (const c of s.data.consensus) {
         const colour = c.accepted ? "#59e07a" : c.in_result ? "#ffffff" : "#8a8f96";
-        out.push({ box: c.box, color: colour, width: c.id === s.selected ? 3.5 : 2, dashed: !!(s.edit && s.edit.id === c.id) });
+        out.push({ box: c.box, color: colour, width: c.id === s.selected ? 3.5 : 2, dashed: !!(s.edit && s.edit.id === c.id), kind: "consensus" });
       }
     }
-    if (s.edit) out.push({ box: s.edit.box, color: EDIT_COLOUR, width: 2.5 });
+    if (s.edit) out.push({ box: s.edit.box, color: EDIT_COLOUR, width: 2.5, kind: "edit" });
     return out;
   }
 

@@ -1,11 +1,17 @@
 """The camera image in the annotation tool and the review page (issue 18), in headless Chromium against a
-live server:
+live server.
 
-- a real KITTI object frame with its image (linked from the shared data, no copy): the panel shows the
-  image and the boxes projected into it; a click on a car in the image (at the projected centre of a
-  near, unoccluded reference car, computed here with sane.camera) makes its box through the one-click
-  path (undoable, saved, one "click" action), close to the label; an edit in another view redraws the
-  image; Y overlays the points, Shift+I hides and shows the panel; a screenshot in the test's folder;
+The frame: a real KITTI object frame with its image (linked from the shared data, no copy) when the data
+is there (required under CI=true), else a synthetic one-camera scene (``camera_helpers.one_camera_scene``:
+the "front" camera, two cars ahead, one behind, nothing above the horizon) -- fixture ``image_frame``.
+Only the image click's accuracy (BEV IoU against a real label) needs the real frame and skips without it.
+
+- (real data only) the panel shows the image and the boxes projected into it; a click on a car in the
+  image (at the projected centre of a near, unoccluded reference car, computed here with sane.camera)
+  makes its box through the one-click path (undoable, saved, one "click" action), close to the label;
+  an edit in another view redraws the image; Y overlays the points, Shift+I hides and shows the panel;
+  a screenshot in the test's folder;
+- a click on the sky in the image: the one-click's reason, no box;
 - the panel fits the layouts of 1024x700 to 1920x1080 (toolbar one row, hint line whole, views usable);
 - a frame without an image (a synthetic scene): no panel, no image request, no console error;
 - the image is asked for only after the first render; the first-render time (the first-hour test's
@@ -25,8 +31,10 @@ from django.core.management import call_command
 from sane.camera import kitti_camera
 from sane.iou import bev_iou
 from tasks.models import AnnotationEvent, AnnotationTask, Box, ReferenceBox, Scene
+from tests.browser.camera_helpers import ONE_CAMERA, engine_cameras, one_camera_scene
 from tests.browser.test_annotation_tool import crowd_assignment, open_tool, state, wait_saved
 from tests.browser.test_tool_first_hour import MEASURE, SIZES, _inside, _link
+from tests.conftest import IN_CI, has_real_data
 
 pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
 
@@ -73,19 +81,51 @@ def _object_scene(tmp_path, kitti_object_dir, project, stem, image=True) -> Scen
     return Scene.objects.get(project__name=project)
 
 
+def _synthetic_scene(tmp_path, project, image=True) -> Scene:
+    """The one-camera synthetic scene (one frame) imported, with or without its image."""
+    from tasks.actions import annotation as act
+
+    act.clear_context_cache()
+    path = one_camera_scene(tmp_path / project, scene_id=project, image=image)
+    call_command("import_scenes", "--project", project, str(path), verbosity=0)
+    return Scene.objects.get(project__name=project)
+
+
+def _real_frame() -> bool:
+    """Whether the panel's tests run on the real KITTI frame: when the shared data is there, and always
+    under CI=true (where its absence fails the test, through ``kitti_object_dir``)."""
+    return has_real_data() or IN_CI
+
+
 @pytest.fixture
 def kitti_image_frame(tmp_path, kitti_object_dir, media_dir):  # media_dir: the storage in a tmp folder
     stem = _near_car_frame(kitti_object_dir / "training")
     scene = _object_scene(tmp_path, kitti_object_dir, "camera", stem)
-    return {"scene": scene, "stem": stem, "calib": kitti_object_dir / "training" / "calib" / f"{stem}.txt"}
+    return {"scene": scene, "stem": stem, "calib": kitti_object_dir / "training" / "calib" / f"{stem}.txt",
+            "camera": "image_2", "real": True}
 
 
-def _camera(calib_path):
+@pytest.fixture
+def image_frame(request, tmp_path, media_dir):
+    """The frame the panel's tests run on: ``kitti_image_frame`` when the real data is there (or under
+    CI=true), else the synthetic one-camera scene. Keys: scene, camera (its name), real, and for the
+    real frame stem and calib."""
+    if _real_frame():
+        return request.getfixturevalue("kitti_image_frame")
+    return {"scene": _synthetic_scene(tmp_path, "camera"), "stem": "synthetic", "calib": None,
+            "camera": ONE_CAMERA, "real": False}
+
+
+def _camera(frame_info):
+    """The engine's camera of the frame (``sane.camera.Camera``): KITTI's from the calibration file, the
+    synthetic scene's from camera_helpers."""
     from sane.io.kitti import read_kitti_calib
     from tasks.models import FrameImage
 
+    if not frame_info["real"]:
+        return engine_cameras()[ONE_CAMERA]
     image = FrameImage.objects.get()
-    return kitti_camera(read_kitti_calib(calib_path), image.width, image.height)
+    return kitti_camera(read_kitti_calib(frame_info["calib"]), image.width, image.height)
 
 
 def _reference_car(frame, cam):
@@ -131,7 +171,7 @@ def _wait_image(page):
 def test_image_click_boxes_the_car(chromium, live_server, kitti_image_frame, screenshot_dir):
     scene = kitti_image_frame["scene"]
     frame = scene.frames.get(index=0)
-    cam = _camera(kitti_image_frame["calib"])
+    cam = _camera(kitti_image_frame)
     ref = _reference_car(frame, cam)
     (u, v), depth = (x[0] for x in cam.project_points(ref.as_array()[None, :3]))
     assert depth > 1 and 0 <= u < cam.width and 0 <= v < cam.height
@@ -206,16 +246,19 @@ def test_image_click_boxes_the_car(chromium, live_server, kitti_image_frame, scr
     assert not errors, errors
 
 
-def test_an_image_click_on_nothing_says_why(chromium, live_server, kitti_image_frame):
+def test_an_image_click_on_nothing_says_why(chromium, live_server, image_frame):
     """A click on the sky: the one-click's reason, no box, nothing to undo."""
-    scene = kitti_image_frame["scene"]
+    scene = image_frame["scene"]
     assignment = crowd_assignment(AnnotationTask.objects.create(scene=scene, frame_start=0, frame_end=0), "camera-2")
     errors: list[str] = []
     context = chromium.new_context(viewport={"width": 1280, "height": 760})
     page = open_tool(context, _link(live_server, assignment), errors)
     page.keyboard.press("Escape")
     _wait_image(page)
-    at = page.evaluate("saneTool.imageToClient(6, 4)")  # the top left corner: sky, no point of the LiDAR there
+    assert _camera_state(page)["camera"] == image_frame["camera"]
+    # the top left corner: sky, no point of the LiDAR there (KITTI's frame; the synthetic one has none
+    # above the horizon)
+    at = page.evaluate("saneTool.imageToClient(6, 4)")
     page.mouse.click(at["x"], at["y"])
     page.wait_for_selector(".toast", timeout=30_000)
     assert "One-click:" in page.locator(".toast").last.inner_text()
@@ -228,9 +271,9 @@ def test_an_image_click_on_nothing_says_why(chromium, live_server, kitti_image_f
 
 
 @pytest.mark.parametrize("size", SIZES, ids=[f"{w}x{h}" for w, h in SIZES])
-def test_panel_fits_the_layouts(chromium, live_server, kitti_image_frame, size):
+def test_panel_fits_the_layouts(chromium, live_server, image_frame, size):
     width, height = size
-    task = AnnotationTask.objects.create(scene=kitti_image_frame["scene"], frame_start=0, frame_end=0)
+    task = AnnotationTask.objects.create(scene=image_frame["scene"], frame_start=0, frame_end=0)
     assignment = crowd_assignment(task, f"camera-layout-{width}")
     errors: list[str] = []
     context = chromium.new_context(viewport={"width": width, "height": height})
@@ -294,11 +337,16 @@ IMAGE_TIMING = """() => {
 }"""
 
 
-def test_image_loads_after_the_first_render(chromium, live_server, tmp_path, kitti_object_dir,
-                                            media_dir):
-    stem = _near_car_frame(kitti_object_dir / "training")
-    with_image = _object_scene(tmp_path, kitti_object_dir, "with-image", stem)
-    without = _object_scene(tmp_path, kitti_object_dir, "without-image", stem, image=False)
+def test_image_loads_after_the_first_render(chromium, live_server, request, tmp_path, media_dir):
+    """The same frame with and without its image (the real KITTI frame, else the synthetic one)."""
+    if _real_frame():
+        kitti_object_dir = request.getfixturevalue("kitti_object_dir")  # fails under CI without the data
+        stem = _near_car_frame(kitti_object_dir / "training")
+        with_image = _object_scene(tmp_path, kitti_object_dir, "with-image", stem)
+        without = _object_scene(tmp_path, kitti_object_dir, "without-image", stem, image=False)
+    else:
+        with_image = _synthetic_scene(tmp_path, "with-image")
+        without = _synthetic_scene(tmp_path, "without-image", image=False)
     tasks = {name: AnnotationTask.objects.create(scene=s, frame_start=0, frame_end=0)
              for name, s in (("on", with_image), ("off", without))}
     links = {name: _link(live_server, crowd_assignment(task, name)) for name, task in tasks.items()}
@@ -331,15 +379,18 @@ def test_image_loads_after_the_first_render(chromium, live_server, tmp_path, kit
 # --- the review page --------------------------------------------------------------------------------
 
 
-def test_review_page_shows_the_image_with_the_boxes(chromium, live_server, kitti_image_frame, admin_user, client):
+def test_review_page_shows_the_image_with_the_boxes(chromium, live_server, image_frame, admin_user, client):
     from django.urls import reverse
 
-    scene = kitti_image_frame["scene"]
+    scene = image_frame["scene"]
     task = AnnotationTask.objects.create(scene=scene, frame_start=0, frame_end=0, gold_frames=[0])
-    cam = _camera(kitti_image_frame["calib"])
+    cam = _camera(image_frame)
     frame = scene.frames.get(index=0)
-    seen = sum(cam.sees(r.as_array()[None])[0] > 0 for r in ReferenceBox.objects.filter(frame=frame))
+    refs = list(ReferenceBox.objects.filter(frame=frame))
+    seen = sum(cam.sees(r.as_array()[None])[0] > 0 for r in refs)
     assert seen >= 1
+    if not image_frame["real"]:  # the synthetic frame: the two cars ahead, not the one behind
+        assert (len(refs), seen) == (3, 2), (len(refs), seen)
     client.force_login(admin_user)
     context = chromium.new_context(viewport={"width": 1440, "height": 900})
     context.add_cookies([{"name": "sessionid", "value": client.cookies["sessionid"].value, "url": live_server.url}])
@@ -352,7 +403,7 @@ def test_review_page_shows_the_image_with_the_boxes(chromium, live_server, kitti
     assert page.evaluate("document.body.dataset.reviewReady") == "1"
     page.wait_for_function("document.getElementById('review-camera').dataset.imageWidth > 0", timeout=30_000)
     info = page.evaluate("saneReview.camera()")
-    assert info["camera"] == "image_2" and info["drawnBoxes"] == seen, info
+    assert info["camera"] == image_frame["camera"] and info["drawnBoxes"] == seen, info
     page.locator("#show-reference").uncheck()  # the legend's boxes hide them in the image too
     assert page.evaluate("saneReview.camera()")["drawnBoxes"] == 0
     context.close()
