@@ -7,7 +7,7 @@ HOST   ?= 127.0.0.1
 PORT   ?= 8000
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test check bench clean screenshots load-bench recovery-bench
+.PHONY: setup demo test check bench clean screenshots load-bench recovery-bench capacity-bench
 
 $(VENV)/.installed: pyproject.toml
 	@echo "==> Python environment ($(VENV)): installing the packages (the first time takes a few minutes)"
@@ -61,6 +61,13 @@ bench: setup
 LOAD_BENCH_ARGS ?=
 load-bench: setup
 	$(PY) scripts/load_bench.py --start --annotators 50 --seconds 60 $(LOAD_BENCH_ARGS)
+
+# Capacity (issue 20): the load bench against 1 then 2 gunicorn workers, precompute with 1, 2 and 4 Celery
+# processes, one PostgreSQL, Redis and local S3 server (moto) for all; prints one JSON line (minutes).
+# The full measurement: make capacity-bench CAPACITY_BENCH_ARGS="--seconds 60 --annotators 50"
+CAPACITY_BENCH_ARGS ?=
+capacity-bench: setup
+	$(PY) scripts/capacity_bench.py $(CAPACITY_BENCH_ARGS)
 
 # A Celery worker SIGKILLed mid-precompute: its jobs are done again within 5 minutes (about 5 minutes).
 recovery-bench: setup

@@ -163,6 +163,12 @@ MEDIA_URL = "media/"
 MEDIA_ROOT = Path(os.environ.get("MEDIA_ROOT", VAR_DIR / "media"))
 
 S3_BUCKET = os.environ.get("SANE_S3_BUCKET", "")
+# With S3 the points, payload and image endpoints answer (after their access check) with a URL of the
+# bucket signed for this many seconds (tasks/actions/media_urls.py); answers that carry one are cached
+# for at most this less 30 s.
+SANE_SIGNED_URL_SECONDS = int(os.environ.get("SANE_SIGNED_URL_SECONDS", "300"))
+if not 60 <= SANE_SIGNED_URL_SECONDS <= 7 * 24 * 3600:  # S3 signs (SigV4) for at most 7 days
+    raise ImproperlyConfigured(f"SANE_SIGNED_URL_SECONDS must be from 60 to 604800, not {SANE_SIGNED_URL_SECONDS}")
 if S3_BUCKET:
     _default_storage = {
         "BACKEND": "storages.backends.s3.S3Storage",
@@ -172,7 +178,9 @@ if S3_BUCKET:
             "region_name": os.environ.get("SANE_S3_REGION") or None,
             "location": os.environ.get("SANE_S3_PREFIX", ""),
             "default_acl": None,
-            "querystring_auth": True,
+            "querystring_auth": True,  # every URL of the bucket is signed: the bucket stays private
+            "querystring_expire": SANE_SIGNED_URL_SECONDS,
+            "signature_version": "s3v4",  # SigV4 signs URLs in every region (botocore may pick SigV2 in some)
             "file_overwrite": False,
         },
     }

@@ -14,7 +14,8 @@ database; this process's SECRET_KEY and SANE_VAR_DIR must be the server's), and 
 on: a 429 is waited out (Retry-After) and counted under ``throttled``, not as an error.
 
 Each annotator (a thread, urllib, its own capability header) loops over its frames: GET the
-assignment once, then per frame GET its points, one-click a point inside an object (the setup step
+assignment once, then per frame GET its points (on S3 the API's signed URL and the bucket's answer
+to it, timed together and the bucket GET alone as ``points_bucket``), one-click a point inside an object (the setup step
 picked the points from the reference boxes; workers never see them over the API), create the box
 through ``sync/``, nudge it twice through ``sync/`` (with the frame's view event), carry the frame's
 boxes to the next one (``track/``) and create the carried boxes there through ``sync/``. Between

@@ -92,6 +92,14 @@ class Client:
         self.stats = stats
         self.deadline = deadline
 
+    def bucket(self, name: str, url: str) -> tuple[bytes, int]:
+        """GET a signed bucket URL; timed on its own as ``<name>_bucket`` (and within ``name``)."""
+        started = time.perf_counter()
+        payload, status = _bucket_get(url)
+        self.stats.record(f"{name}_bucket", time.perf_counter() - started, 200 <= status < 300,
+                          f"{status} {payload[:150]!r}")
+        return payload, status
+
     def call(self, name: str, method: str, path: str, body=None, raw: bool = False):
         """One request, timed; a 429 is waited out (Retry-After) and retried while time is left."""
         data = None if body is None else json.dumps(body).encode()
@@ -106,6 +114,9 @@ class Client:
                     payload = res.read()
                     status = res.status
                     server = server_seconds(res.headers.get("Server-Timing"))
+                    signed = raw and res.headers.get("X-Sane-Storage") == "signed"
+                if signed:  # S3: a signed URL of the bucket, fetched as the tool does (no capability sent)
+                    payload, status = self.bucket(name, json.loads(payload)["url"])
             except urllib.error.HTTPError as exc:
                 payload, status = exc.read(), exc.code
                 if status == 429:
@@ -132,6 +143,14 @@ class Client:
                 self.stats.record_server("oneclick_later" if answer.get("context_cached") else "oneclick_first",
                                          server)
             return answer
+
+
+def _bucket_get(url: str) -> tuple[bytes, int]:
+    try:
+        with urllib.request.urlopen(url, timeout=TIMEOUT_S) as res:
+            return res.read(), res.status
+    except urllib.error.HTTPError as exc:
+        return exc.read(), exc.code
 
 
 def idle_oneclick_probe(server: str, plan: dict, rounds: int = 6) -> dict:

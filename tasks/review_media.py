@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 from django.contrib.admin.views.decorators import staff_member_required
-from django.core.files.storage import default_storage
-from django.http import HttpResponse, JsonResponse
+from django.http import JsonResponse
 from django.shortcuts import get_object_or_404
 from django.urls import reverse
 
 from sane.errors import InputError
-from tasks.actions.frames import ensure_payload
-from tasks.actions.images import clean_width, find_image, image_content, image_list
-from tasks.api.image_views import image_response
+from tasks.actions.images import clean_width, find_image, image_list
+from tasks.actions.media_urls import payload_response
+from tasks.api.image_views import frame_image_response
 from tasks.models import Frame
 
 
@@ -22,14 +21,9 @@ def review_images(frame: Frame) -> list[dict]:
 
 @staff_member_required
 def frame_points(request, pk: int):
-    """The frame's compact point payload (gzip; the page decompresses it itself)."""
-    frame = get_object_or_404(Frame, pk=pk)
-    name = ensure_payload(frame)
-    with default_storage.open(name, "rb") as fh:
-        blob = fh.read()
-    response = HttpResponse(blob, content_type="application/octet-stream")
-    response["Cache-Control"] = "private, max-age=3600"
-    return response
+    """The frame's compact point payload (gzip; the page decompresses it itself): streamed, or with S3 a
+    signed URL of the bucket (``tasks.actions.media_urls``)."""
+    return payload_response(request, get_object_or_404(Frame, pk=pk), max_age=3600)
 
 
 @staff_member_required
@@ -43,4 +37,4 @@ def frame_image(request, pk: int, camera: str):
     row = find_image(frame, camera)
     if row is None:
         return JsonResponse({"detail": f"frame {frame.index} has no image of camera {camera!r}"}, status=404)
-    return image_response(request, *image_content(row, width))
+    return frame_image_response(request, row, width)

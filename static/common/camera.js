@@ -98,11 +98,16 @@ export function bestCamera(cameras, box) {
 
 // --- the image ---------------------------------------------------------------------------------
 
-// The image at a width (a JPEG no wider than it; the original at null), with the API client's headers.
+// The image at a width (a JPEG no wider than it; the original at null), through the API client's media()
+// (its headers; the original may come from the bucket by a signed URL).
 export async function fetchImage(api, url, width) {
   const sep = url.includes("?") ? "&" : "?";
-  const res = await fetch(api.url(url) + (width ? `${sep}width=${width}` : ""), { headers: api.headers, credentials: "same-origin" });
-  if (!res.ok) throw new Error(`the image could not be loaded (HTTP ${res.status})`);
+  let res;
+  try {
+    res = await api.media(url + (width ? `${sep}width=${width}` : ""));
+  } catch (err) {
+    throw new Error(`the image could not be loaded (${err.status ? `HTTP ${err.status}` : err.message})`);
+  }
   return createImageBitmap(await res.blob());
 }
 
@@ -149,6 +154,7 @@ export class CameraPanel {
     this.pointsOn = false;
     this.drawnBoxes = 0;
     this.drawnPoints = 0;
+    this.drawnKinds = {}; // drawn boxes per item.kind (items that name one), for the tests
     this.hits = []; // [{rect, depth, item}] of the drawn boxes, for boxAt
     this.fit = { s: 1, ox: 0, oy: 0 };
     canvas.addEventListener("click", (e) => {
@@ -169,7 +175,8 @@ export class CameraPanel {
 
   setImage(bitmap, message = "") { this.image = bitmap; this.message = message; }
 
-  // [{box, color (CSS), selected, dashed, ...}]: anything else is kept for boxAt.
+  // [{box, color (CSS), selected, dashed, kind, ...}]: anything else is kept for boxAt; kind (optional) is
+  // counted in debug().drawnKinds.
   setBoxes(list) { this.boxes = list || []; }
 
   // The frame's points (Float32Array x, y, z per point), for the overlay.
@@ -237,6 +244,7 @@ export class CameraPanel {
     ctx.fillRect(0, 0, r.width, r.height);
     this.drawnBoxes = 0;
     this.drawnPoints = 0;
+    this.drawnKinds = {};
     this.hits = [];
     const cam = this.camera;
     if (!cam || r.width < 2 || r.height < 2) return;
@@ -291,6 +299,7 @@ export class CameraPanel {
       }
       ctx.setLineDash([]);
       this.drawnBoxes++;
+      if (item.kind) this.drawnKinds[item.kind] = (this.drawnKinds[item.kind] || 0) + 1;
       const depth = projectPoint(this.M, item.box[0], item.box[1], item.box[2])[2];
       this.hits.push({ rect: rawRectangle(this.M, item.box), depth, item });
     }
@@ -298,7 +307,8 @@ export class CameraPanel {
 
   // What the tests read.
   debug() {
-    return { camera: this.camera ? this.camera.camera : null, drawnBoxes: this.drawnBoxes, drawnPoints: this.drawnPoints,
+    return { camera: this.camera ? this.camera.camera : null, drawnBoxes: this.drawnBoxes, drawnKinds: { ...this.drawnKinds },
+             drawnPoints: this.drawnPoints,
              pointsOn: this.pointsOn, imageWidth: this.image ? this.image.width : 0, fit: this.fit };
   }
 }

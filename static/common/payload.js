@@ -10,8 +10,15 @@ export async function gunzip(buffer) {
   return new Response(stream).arrayBuffer();
 }
 
+// A store may have sent the payload with Content-Encoding: gzip (an S3 object saved with it: the browser then
+// inflates it on the way in), so the bytes come either way: gzip members start 1f 8b, the payload "SANE".
+function isGzip(buffer) {
+  const head = new Uint8Array(buffer, 0, Math.min(2, buffer.byteLength));
+  return head.length === 2 && head[0] === 0x1f && head[1] === 0x8b;
+}
+
 export async function decodePayload(buffer) {
-  const raw = await gunzip(buffer);
+  const raw = isGzip(buffer) ? await gunzip(buffer) : buffer;
   if (raw.byteLength < HEADER_BYTES) throw new Error("point payload header is truncated");
   const magic = new TextDecoder().decode(new Uint8Array(raw, 0, 8));
   if (magic !== MAGIC) throw new Error(`point payload magic is ${magic}, expected ${MAGIC}`);

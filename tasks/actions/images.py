@@ -20,7 +20,8 @@ from tasks.models import Frame, FrameImage
 MIN_WIDTH, MAX_WIDTH = 64, 4096
 JPEG_QUALITY = 85
 RESIZED_CACHE_SECONDS = 7 * 24 * 3600
-CACHE_CONTROL = "private, max-age=86400"  # stored images never change
+IMAGE_MAX_AGE = 86400  # seconds: stored images never change
+CACHE_CONTROL = f"private, max-age={IMAGE_MAX_AGE}"
 
 
 def image_list(frame: Frame, url) -> list[dict]:
@@ -64,9 +65,15 @@ def _resized(data: bytes, width: int) -> bytes:
         return buf.getvalue()
 
 
+def image_etag(row: FrameImage) -> str:
+    """The stored image's ETag (quoted); its downscaled copies add ``-w<width>``."""
+    return f'"{row.pk}-{row.file.name.rsplit("/", 1)[-1]}-{row.byte_size}"'
+
+
 def image_content(row: FrameImage, width: int | None = None) -> tuple[bytes, str, str]:
-    """(bytes, content type, ETag) of the stored image, or of its JPEG no wider than ``width``."""
-    tag = f"{row.pk}-{row.file.name.rsplit('/', 1)[-1]}-{row.byte_size}"
+    """(bytes, content type, ETag) of the stored image, or of its JPEG no wider than ``width``. The endpoints
+    serve the stored image itself through ``tasks.actions.media_urls`` (a signed URL, or streamed)."""
+    tag = image_etag(row)[1:-1]
     if width is None:
         return _stored(row), row.content_type, f'"{tag}"'
     width = min(int(width), int(row.width))

@@ -14,12 +14,21 @@ from rest_framework.response import Response
 
 from tasks.actions import annotation as act
 from tasks.actions.images import CACHE_CONTROL, MAX_WIDTH, MIN_WIDTH, clean_width, image_content
+from tasks.actions.media_urls import image_file_response
 from tasks.api import serializers as s
 from tasks.api.throttles import OneClickThrottle
 from tasks.api.views import TAG, AssignmentAPIView, _errors
 
 WIDTH_PARAM = OpenApiParameter("width", int, description=f"a JPEG no wider than this ({MIN_WIDTH}..{MAX_WIDTH} "
                                                          "pixels, aspect kept); without it the stored original")
+
+
+def frame_image_response(request, row, width: int | None) -> HttpResponse:
+    """The stored image itself (a signed URL with S3, else streamed: ``tasks.actions.media_urls``), or its
+    downscaled JPEG, which Django serves from its cache whatever the storage."""
+    if width is None:
+        return image_file_response(request, row)
+    return image_response(request, *image_content(row, width))
 
 
 def image_response(request, blob: bytes, content_type: str, etag: str) -> HttpResponse:
@@ -38,13 +47,15 @@ def image_response(request, blob: bytes, content_type: str, etag: str) -> HttpRe
 class FrameImage(AssignmentAPIView):
     @extend_schema(tags=TAG, parameters=[WIDTH_PARAM],
                    summary="A camera image of the frame (PNG/JPEG as stored, or with ?width a downscaled JPEG)",
+                   description="The stored image: streamed with local storage; with S3 a short-lived signed URL "
+                               "(as the frame's points). A downscaled JPEG is always served from Django's cache.",
                    responses={(200, "image/png"): OpenApiTypes.BINARY, (200, "image/jpeg"): OpenApiTypes.BINARY,
-                              **_errors(403, 404)})
+                              (200, "application/json"): s.SignedMediaSerializer, **_errors(403, 404)})
     def get(self, request, pk, index, camera):
         assignment = self.assignment(pk)
         width = clean_width(request.query_params.get("width"))
         row = act.frame_image_for(assignment, index, camera)
-        return image_response(request, *image_content(row, width))
+        return frame_image_response(request, row, width)
 
 
 class ImageClick(AssignmentAPIView):

@@ -11,8 +11,6 @@ import uuid
 
 from django.conf import settings
 from django.core.exceptions import RequestDataTooBig
-from django.core.files.storage import default_storage
-from django.http import HttpResponse, HttpResponseNotModified
 from django.urls import reverse
 from drf_spectacular.types import OpenApiTypes
 from drf_spectacular.utils import OpenApiParameter, extend_schema
@@ -24,8 +22,8 @@ from rest_framework.views import APIView
 from sane.errors import InputError
 from tasks.actions import annotation as act
 from tasks.actions import precompute
-from tasks.actions.frames import ensure_payload
 from tasks.actions.images import image_list
+from tasks.actions.media_urls import payload_response
 from tasks.api import serializers as s
 from tasks.api.errors import PayloadTooLarge, StrictJSONParser, flat_detail
 from tasks.api.permissions import AssignmentAccess, CapabilityAuthentication, assignment_for, is_worker_request
@@ -113,23 +111,16 @@ class AssignmentDetail(AssignmentAPIView):
 
 class FramePoints(AssignmentAPIView):
     @extend_schema(tags=TAG, summary="The frame's points: the compact binary payload (gzip, see sane.payload)",
-                   responses={(200, "application/octet-stream"): OpenApiTypes.BINARY, **_errors(403, 404)})
+                   description="Local storage streams the bytes. With S3 the answer is a short-lived signed URL "
+                               "of the bucket: 307 to it, or with `Accept: application/json` first "
+                               '`{"url", "expires_in", "etag", "bytes"}` (tasks.actions.media_urls).',
+                   responses={(200, "application/octet-stream"): OpenApiTypes.BINARY,
+                              (200, "application/json"): s.SignedMediaSerializer, **_errors(403, 404)})
     def get(self, request, pk, index):
         assignment = self.assignment(pk)
         frame = act.frame_in_range(assignment, index)
-        name = ensure_payload(frame)
-        etag = f'"{frame.pk}-{name.rsplit("/", 1)[-1]}-{frame.payload_bytes}"'
-        if request.headers.get("If-None-Match") == etag:
-            response = HttpResponseNotModified()
-        else:
-            with default_storage.open(name, "rb") as fh:
-                blob = fh.read()
-            # the stored gzip bytes as they are: the browser inflates them with DecompressionStream
-            response = HttpResponse(blob, content_type="application/octet-stream")
-            response["Content-Length"] = str(len(blob))
-            response["X-Sane-Points"] = str(frame.point_count)
-        response["ETag"] = etag
-        response["Cache-Control"] = "private, max-age=86400"
+        # the stored gzip bytes as they are: the browser inflates them with DecompressionStream
+        response = payload_response(request, frame, max_age=86400)
         act.warm_frame(assignment, frame)  # its one-click context, loaded while the worker looks
         return response
 

@@ -328,7 +328,7 @@ def test_points_are_binary_payload_with_etag(scene):
     url = info["frames"][0]["points_url"]
     res = c.get(url)
     assert res.status_code == 200 and res["Content-Type"] == "application/octet-stream"
-    blob = res.content
+    blob = res.getvalue()  # streamed (FileResponse)
     assert blob[:2] == b"\x1f\x8b"  # the stored gzip bytes, inflated in the browser
     points = decode_payload(blob)
     frame = scene.frames.get(index=0)

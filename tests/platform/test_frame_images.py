@@ -188,7 +188,7 @@ def test_the_assignment_lists_the_images_and_serves_them_to_its_link_only(cam_sc
                                 "cam_from_lidar": CAM_FROM_LIDAR, "url": url}]
     res = alice.get(url)
     assert res.status_code == 200 and res["Content-Type"] == "image/png"
-    assert res.content == (path.parent / "images" / "000000.png").read_bytes()
+    assert res.getvalue() == (path.parent / "images" / "000000.png").read_bytes()  # streamed
     assert res["Cache-Control"].startswith("private, max-age=")
     assert alice.get(url, HTTP_IF_NONE_MATCH=res["ETag"]).status_code == 304
     # another assignment's link, no link, a frame outside the range, an unknown camera
@@ -241,7 +241,7 @@ def test_review_frame_data_lists_staff_only_images(cam_scene, admin_client, clie
     url = reverse("review:frame_image", args=[frame.pk, "CAM_FRONT"])
     assert [i["url"] for i in data["images"]] == [url] and data["images"][0]["projection"] == PROJECTION
     res = admin_client.get(url)
-    assert res.status_code == 200 and res.content == (path.parent / "images" / "000001.png").read_bytes()
+    assert res.status_code == 200 and res.getvalue() == (path.parent / "images" / "000001.png").read_bytes()
     assert Image.open(io.BytesIO(admin_client.get(url + "?width=64").content)).width == 64
     assert admin_client.get(url + "?width=5").status_code == 400
     assert admin_client.get(reverse("review:frame_image", args=[frame.pk, "CAM_BACK"])).status_code == 404

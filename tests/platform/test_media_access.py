@@ -59,7 +59,7 @@ def test_points_go_through_the_api_to_the_link_only(scene):
     a = make_assignment(scene)
     other = make_assignment(scene, worker="w2")
     res = worker_client(a).get(api(a, "frames/0/points"))
-    assert res.status_code == 200 and res["Content-Type"] == "application/octet-stream" and len(res.content) > 100
+    assert res.status_code == 200 and res["Content-Type"] == "application/octet-stream" and len(res.getvalue()) > 100
     assert APIClient().get(api(a, "frames/0/points")).status_code in (401, 403)
     assert worker_client(other).get(api(a, "frames/0/points")).status_code == 403
 
@@ -76,4 +76,4 @@ def test_review_points_are_staff_only(scene):
     staff = Client()
     staff.force_login(User.objects.create_user("boss", password="pw-12345678", is_staff=True))
     res = staff.get(url)
-    assert res.status_code == 200 and len(res.content) > 100
+    assert res.status_code == 200 and len(res.getvalue()) > 100

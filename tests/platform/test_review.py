@@ -97,7 +97,7 @@ def test_points_endpoint_serves_the_payload(admin_client, reviewed):
     frame = reviewed["frames"][3]
     res = admin_client.get(reverse("review:frame_points", args=[frame.pk]))
     assert res.status_code == 200 and res["Content-Type"] == "application/octet-stream"
-    pts = decode_payload(res.content)
+    pts = decode_payload(res.getvalue())  # streamed (FileResponse)
     ref = load_frame_points(frame)
     assert pts.shape == ref.shape
     # half a 5 mm step, and float32 rounding of coordinates up to ~100 m

@@ -56,6 +56,7 @@ from tasks.api.serializers.images import (
     FrameImageInfoSerializer,
     ImageClickRequestSerializer,
     ImageClickResponseSerializer,
+    SignedMediaSerializer,
 )
 from tasks.api.serializers.sync import (
     EventBatchSerializer,
@@ -94,6 +95,7 @@ __all__ = [
     "FrameInfoSerializer",
     "ImageClickRequestSerializer",
     "ImageClickResponseSerializer",
+    "SignedMediaSerializer",
     "InterpolateRequestSerializer",
     "InterpolateResponseSerializer",
     "LimitsSerializer",

@@ -31,3 +31,13 @@ class ImageClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
 class ImageClickResponseSerializer(OneClickResponseSerializer):
     click = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3, allow_null=True,
                                   help_text="the 3D point [x, y, z] the pixel's ray chose, or null")
+
+
+class SignedMediaSerializer(serializers.Serializer):
+    """A stored file's signed URL (S3 storage, ``Accept: application/json`` first): fetch it with no
+    credentials and no custom headers."""
+
+    url = serializers.CharField(help_text="the file in the bucket, signed; GET it within expires_in seconds")
+    expires_in = serializers.IntegerField(help_text="seconds the URL is good for (SANE_SIGNED_URL_SECONDS)")
+    etag = serializers.CharField(help_text="the file's ETag")
+    bytes = serializers.IntegerField(help_text="the file's size")
