@@ -98,10 +98,12 @@ services:
       timeout: 3s
       retries: 20
 
-  # S3-compatible object storage for the media (point clouds, payloads, images). Its S3 API is published
+  # S3-compatible object storage for the media (point clouds, payloads, images). MinIO's images come from
+  # quay.io: Docker Hub removed minio/minio and minio/mc in September 2026 (the same pinned tags remain on
+  # quay.io; the community edition is archived, so this is a frozen release). Its S3 API is published
   # on 127.0.0.1:9000 only: signed media URLs send browsers there (see SANE_S3_ENDPOINT_URL).
   minio:
-    image: minio/minio:RELEASE.2025-09-07T16-13-09Z
+    image: quay.io/minio/minio:RELEASE.2025-09-07T16-13-09Z
     command: ["server", "/data", "--console-address", ":9001"]
     environment:
       MINIO_ROOT_USER: ${AWS_ACCESS_KEY_ID:-sane-minio}
@@ -119,7 +121,7 @@ services:
 
   # one-shot: creates the bucket (private: no anonymous access) and exits; web, worker and beat wait for it
   createbuckets:
-    image: minio/mc:RELEASE.2025-08-13T08-35-41Z
+    image: quay.io/minio/mc:RELEASE.2025-08-13T08-35-41Z
     depends_on:
       minio: { condition: service_healthy }
     environment:

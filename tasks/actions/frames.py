@@ -29,7 +29,13 @@ def save_file(name: str, payload: bytes) -> str:
 
 
 def ensure_payload(frame, points: np.ndarray | None = None) -> str:
-    """The frame's gzip web payload, derived once and cached in storage."""
+    """The frame's gzip web payload, derived once and cached in storage.
+
+    A frame whose row records a stored payload (its name and size, written together when it was
+    stored) is trusted without asking the storage: on S3 an ``exists`` is a HEAD request to the
+    bucket on every points request, the round trip the signed URLs are there to save."""
+    if frame.payload_file and frame.payload_bytes:
+        return frame.payload_file.name
     if frame.payload_file and default_storage.exists(frame.payload_file.name):
         return frame.payload_file.name
     if points is None:
