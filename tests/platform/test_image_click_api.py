@@ -1,6 +1,7 @@
 """The image click over the API on a real KITTI object frame (copied to tmp_path at test time): the pixel
 at a near car's projected centre gives one-click's box of that car; the ``oneclick`` feature, the camera
-and the pixel are checked like the other assists."""
+and the pixel are checked like the other assists (on the real frame where the data is, required under
+CI=true, else on a synthetic one-camera JSON scene: those checks are not about the data)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ from sane.boxes import points_in_box
 from sane.io import load_dataset
 from sane.iou import bev_iou
 from tasks.models import AnnotationEvent, FrameImage, ReferenceBox, Scene
+from tests.conftest import IN_CI, shared_data_dir
 from tests.platform.fixtures import media_dir  # noqa: F401
-from tests.platform.image_scenes import copy_kitti_object_frame
+from tests.platform.image_scenes import HEIGHT, WIDTH, copy_kitti_object_frame, json_scene
 from tests.platform.test_api import api, make_assignment, worker_client
 
 pytestmark = pytest.mark.django_db
@@ -51,6 +53,19 @@ def kitti_frame(kitti_object_dir, tmp_path, media_dir):
     return scene, image, ref, [float(centre[0]), float(centre[1])]
 
 
+@pytest.fixture
+def camera_frame(request, tmp_path, media_dir):
+    """(scene, image row, pixel, camera name): the real KITTI frame when the data is there (or CI), else a
+    synthetic JSON scene of one frame and one camera."""
+    if (shared_data_dir() / "kitti").is_dir() or IN_CI:
+        scene, image, _, pixel = request.getfixturevalue("kitti_frame")
+        return scene, image, pixel, "image_2"
+    call_command("import_scenes", "--project", "p", str(json_scene(tmp_path / "scene", frames=1)), verbosity=0)
+    scene = Scene.objects.get()
+    image = FrameImage.objects.get(frame__scene=scene)
+    return scene, image, [WIDTH / 2.0, HEIGHT / 2.0], image.camera
+
+
 def test_a_click_at_a_near_cars_centre_boxes_that_car(kitti_frame):
     scene, image, ref, pixel = kitti_frame
     a = make_assignment(scene, start=0, end=0, gold=())
@@ -74,36 +89,36 @@ def test_a_click_at_a_near_cars_centre_boxes_that_car(kitti_frame):
     assert sky.status_code == 200 and not sky.json()["ok"] and sky.json()["box"] is None
 
 
-def test_image_click_refusals(kitti_frame):
-    scene, image, _, pixel = kitti_frame
+def test_image_click_refusals(camera_frame):
+    scene, image, pixel, cam = camera_frame
     a = make_assignment(scene, start=0, end=0, gold=())
     c = worker_client(a)
     url = api(a, "frames/0/image-click/")
     unknown = c.post(url, {"camera": "CAM_BACK", "pixel": pixel}, format="json")
-    assert unknown.status_code == 404 and "image_2" in unknown.json()["detail"]
+    assert unknown.status_code == 404 and cam in unknown.json()["detail"]
     for outside in ([image.width, 10], [-0.5, 10], [10, image.height], [10, -1]):
-        res = c.post(url, {"camera": "image_2", "pixel": outside}, format="json")
+        res = c.post(url, {"camera": cam, "pixel": outside}, format="json")
         assert res.status_code == 400 and "outside" in res.json()["detail"], outside
-    for body in ({"camera": "image_2"}, {"camera": "image_2", "pixel": [1, 2, 3]},
-                 {"camera": "image_2", "pixel": ["1", 2]}, {"camera": 2, "pixel": [1, 2]},
-                 {"camera": "image_2", "pixel": [1, 2], "params": {}}, {"camera": "image_2", "pixel": [1, 2],
+    for body in ({"camera": cam}, {"camera": cam, "pixel": [1, 2, 3]},
+                 {"camera": cam, "pixel": ["1", 2]}, {"camera": 2, "pixel": [1, 2]},
+                 {"camera": cam, "pixel": [1, 2], "params": {}}, {"camera": cam, "pixel": [1, 2],
                                                                         "track_id": "3"}):
         assert c.post(url, body, format="json").status_code == 400, body
-    assert c.post(api(a, "frames/1/image-click/"), {"camera": "image_2", "pixel": pixel},
+    assert c.post(api(a, "frames/1/image-click/"), {"camera": cam, "pixel": pixel},
                   format="json").status_code == 404
     baseline = make_assignment(scene, start=0, end=0, worker="w2", tool_config="baseline", gold=())
     refused = worker_client(baseline).post(api(baseline, "frames/0/image-click/"),
-                                           {"camera": "image_2", "pixel": pixel}, format="json")
+                                           {"camera": cam, "pixel": pixel}, format="json")
     assert refused.status_code == 403 and refused.json()["configuration"] == "baseline"
     assert not AnnotationEvent.objects.filter(assignment=baseline, kind="oneclick").exists()
 
 
-def test_image_click_is_throttled_like_oneclick(kitti_frame, settings):
-    scene, _, _, pixel = kitti_frame
+def test_image_click_is_throttled_like_oneclick(camera_frame, settings):
+    scene, _, pixel, cam = camera_frame
     settings.SANE_API_RATES = {**settings.SANE_API_RATES, "oneclick": "2/min"}
     a = make_assignment(scene, start=0, end=0, gold=())
     c = worker_client(a)
-    codes = [c.post(api(a, "frames/0/image-click/"), {"camera": "image_2", "pixel": [5.0, 5.0]},
+    codes = [c.post(api(a, "frames/0/image-click/"), {"camera": cam, "pixel": [5.0, 5.0]},
                     format="json").status_code for _ in range(2)]
     codes.append(c.post(api(a, "frames/0/oneclick/"), {"click": [10.0, 0.0, 0.0]}, format="json").status_code)
     assert codes == [200, 200, 429]  # one budget with one-click
