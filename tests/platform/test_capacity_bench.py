@@ -4,30 +4,13 @@ environment it hands its processes and the web summary. The measurement itself (
 
 from __future__ import annotations
 
-import importlib.util
 import os
-import sys
 
 import pytest
 
-from tests.conftest import ROOT
+from tests.scripts import load_script
 
-
-def _load():
-    path = ROOT / "scripts" / "capacity_bench.py"
-    saved, no_cache = list(sys.path), sys.dont_write_bytecode
-    sys.dont_write_bytecode = True  # no scripts/__pycache__ in the checkout
-    try:
-        spec = importlib.util.spec_from_file_location("capacity_bench", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path[:] = saved  # the script puts scripts/ on the path for load_bench
-        sys.dont_write_bytecode = no_cache
-    return module
-
-
-cb = _load()
+cb = load_script("capacity_bench")
 
 
 def test_defaults_and_limits(tmp_path):

@@ -6,30 +6,13 @@ The measurement itself (a worker SIGKILLed mid-scene, about 5 minutes) runs as
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 
 import pytest
 
-from tests.conftest import ROOT
+from tests.scripts import load_script
 
-
-def _load():
-    path = ROOT / "scripts" / "recovery_bench.py"
-    saved, no_cache = list(sys.path), sys.dont_write_bytecode
-    sys.dont_write_bytecode = True  # no scripts/__pycache__ in the checkout
-    try:
-        spec = importlib.util.spec_from_file_location("recovery_bench", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path[:] = saved  # the script puts scripts/ on the path for load_bench
-        sys.dont_write_bytecode = no_cache
-    return module
-
-
-rb = _load()
+rb = load_script("recovery_bench")
 DEFAULTS = {"visibility_timeout_s": 240, "restore_interval_s": 10, "restore_throttle": 1}
 
 
