@@ -151,3 +151,22 @@ def engine_cameras() -> dict:
     return {name: Camera(name=name, projection=projection, cam_from_lidar=np.array(m, dtype=np.float64).reshape(4, 4),
                          width=WIDTH, height=HEIGHT)
             for name, m in (("front", FRONT_FROM_LIDAR), ("back", BACK_FROM_LIDAR))}
+
+
+def open_review_with_image(chromium, live_server, client, admin_user, task):
+    """The review page of ``task`` on frame 0, signed in as staff, once its camera image is drawn:
+    (context, page, errors), errors collecting page errors and console errors."""
+    from django.urls import reverse
+
+    client.force_login(admin_user)
+    context = chromium.new_context(viewport={"width": 1440, "height": 900})
+    context.add_cookies([{"name": "sessionid", "value": client.cookies["sessionid"].value, "url": live_server.url}])
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
+    page.goto(f"{live_server.url}{reverse('review:task', args=[task.pk])}?frame=0")
+    page.wait_for_function("document.body.dataset.reviewReady !== undefined", timeout=60_000)
+    assert page.evaluate("document.body.dataset.reviewReady") == "1"
+    page.wait_for_function("document.getElementById('review-camera').dataset.imageWidth > 0", timeout=30_000)
+    return context, page, errors

@@ -17,10 +17,9 @@ import datetime as dt
 import numpy as np
 import pytest
 from django.core.management import call_command
-from django.urls import reverse
 
 from tasks.models import AnnotationTask, Assignment, Box, ReferenceBox, Scene
-from tests.browser.camera_helpers import FILLS, engine_cameras, side_of, two_camera_scene
+from tests.browser.camera_helpers import FILLS, engine_cameras, open_review_with_image, side_of, two_camera_scene
 from tests.browser.test_annotation_tool import crowd_assignment, open_tool, state
 from tests.browser.test_camera_panel import _camera_state, _colour_pixels, _wait_image
 from tests.browser.test_tool_first_hour import _link
@@ -203,17 +202,7 @@ def test_review_draws_workers_and_consensus_boxes_in_the_image(chromium, live_se
         seen = sum(1 for c in consensus if cam.sees(c.as_array()[None])[0] > 0)
         return {k: v for k, v in workers.items() if v}, seen
 
-    client.force_login(admin_user)
-    context = chromium.new_context(viewport={"width": 1440, "height": 900})
-    context.add_cookies([{"name": "sessionid", "value": client.cookies["sessionid"].value, "url": live_server.url}])
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
-    page.goto(f"{live_server.url}{reverse('review:task', args=[task.pk])}?frame=0")
-    page.wait_for_function("document.body.dataset.reviewReady !== undefined", timeout=60_000)
-    assert page.evaluate("document.body.dataset.reviewReady") == "1"
-    page.wait_for_function("document.getElementById('review-camera').dataset.imageWidth > 0", timeout=30_000)
+    context, page, errors = open_review_with_image(chromium, live_server, client, admin_user, task)
     select = page.locator("#review-camera-select")
     names = select.locator("option").all_inner_texts()
     assert select.is_visible() and sorted(names) == ["back", "front"]

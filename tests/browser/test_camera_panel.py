@@ -31,7 +31,7 @@ from django.core.management import call_command
 from sane.camera import kitti_camera
 from sane.iou import bev_iou
 from tasks.models import AnnotationEvent, AnnotationTask, Box, ReferenceBox, Scene
-from tests.browser.camera_helpers import ONE_CAMERA, engine_cameras, one_camera_scene
+from tests.browser.camera_helpers import ONE_CAMERA, engine_cameras, one_camera_scene, open_review_with_image
 from tests.browser.test_annotation_tool import crowd_assignment, open_tool, state, wait_saved
 from tests.browser.test_tool_first_hour import MEASURE, SIZES, _inside, _link
 from tests.conftest import IN_CI, has_real_data
@@ -380,7 +380,6 @@ def test_image_loads_after_the_first_render(chromium, live_server, request, tmp_
 
 
 def test_review_page_shows_the_image_with_the_boxes(chromium, live_server, image_frame, admin_user, client):
-    from django.urls import reverse
 
     scene = image_frame["scene"]
     task = AnnotationTask.objects.create(scene=scene, frame_start=0, frame_end=0, gold_frames=[0])
@@ -391,17 +390,7 @@ def test_review_page_shows_the_image_with_the_boxes(chromium, live_server, image
     assert seen >= 1
     if not image_frame["real"]:  # the synthetic frame: the two cars ahead, not the one behind
         assert (len(refs), seen) == (3, 2), (len(refs), seen)
-    client.force_login(admin_user)
-    context = chromium.new_context(viewport={"width": 1440, "height": 900})
-    context.add_cookies([{"name": "sessionid", "value": client.cookies["sessionid"].value, "url": live_server.url}])
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
-    page.goto(f"{live_server.url}{reverse('review:task', args=[task.pk])}?frame=0")
-    page.wait_for_function("document.body.dataset.reviewReady !== undefined", timeout=60_000)
-    assert page.evaluate("document.body.dataset.reviewReady") == "1"
-    page.wait_for_function("document.getElementById('review-camera').dataset.imageWidth > 0", timeout=30_000)
+    context, page, errors = open_review_with_image(chromium, live_server, client, admin_user, task)
     info = page.evaluate("saneReview.camera()")
     assert info["camera"] == image_frame["camera"] and info["drawnBoxes"] == seen, info
     page.locator("#show-reference").uncheck()  # the legend's boxes hide them in the image too
