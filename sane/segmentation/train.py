@@ -75,6 +75,24 @@ def synthetic_samples(n: int, seed: int, loss: str, params: dict, progress: bool
     return out
 
 
+def class_weights(samples: list[Sample], power: float = 0.5, cap: float = 20.0) -> np.ndarray:
+    """(4,) loss multiplier per target class. Background and the commonest object class keep 1;
+    every rarer object class gets (commonest class's points / its points) ** power, capped.
+    Pedestrians and cyclists are a few percent of the foreground points: unweighted, a short run
+    learns to call them vehicles or background. The foreground / background balance is left to
+    the loss (Algorithm 1's weights), which was measured with it."""
+    counts = np.zeros(4, dtype=np.float64)
+    for s in samples:
+        t = s.targets[(s.targets >= 0) & (s.targets < 4)]
+        counts += np.bincount(t, minlength=4)[:4]
+    out = np.ones(4, dtype=np.float64)
+    fg = counts[1:]
+    if power > 0 and fg.max() > 0:
+        present = fg > 0
+        out[1:][present] = np.minimum((fg.max() / fg[present]) ** power, cap)
+    return out.astype(np.float32)
+
+
 def lr_at(progress: float, warmup: float = 0.05) -> float:
     """Learning-rate factor: linear warm-up, then cosine decay to 2 % at progress 1."""
     if progress < warmup:
@@ -87,7 +105,7 @@ def train(real: list[Sample], synth: list[Sample], *, steps: int, batch: int = 4
           seed: int = 0, real_fraction: float = 0.5, minutes: float | None = None,
           widths=(16, 32, 48, 64), cols: int = DEFAULT_COLS, crop_cols: int = CROP_COLS,
           aug: Augment | None = None, progress: bool = True, log=None,
-          range_ref: float = RANGE_REF) -> tuple[RangeUNet, dict]:
+          range_ref: float = RANGE_REF, class_weight: np.ndarray | None = None) -> tuple[RangeUNet, dict]:
     """Train a fresh network; returns it (eval mode) and a small record of the run."""
     if not real and not synth:
         raise InputError("no training frames: give --data folders with labels or --synthetic N")
@@ -102,6 +120,7 @@ def train(real: list[Sample], synth: list[Sample], *, steps: int, batch: int = 4
     history = []
     bar = tqdm(total=steps, desc="training", disable=not progress, dynamic_ncols=True)
     step = 0
+    cw = None if class_weight is None else torch.as_tensor(np.asarray(class_weight, dtype=np.float32))
     net.train()
     while step < steps:
         elapsed = time.monotonic() - t0
@@ -124,7 +143,8 @@ def train(real: list[Sample], synth: list[Sample], *, steps: int, batch: int = 4
             continue
         logits = net(b["img"], b["batch"], b["pixel"], b["point_feat"], b["behind"])
         ce = torch.nn.functional.cross_entropy(logits, b["targets"], reduction="none")
-        loss = (ce * b["weights"]).sum() / b["targets"].numel()
+        w = b["weights"] if cw is None else b["weights"] * cw[b["targets"]]
+        loss = (ce * w).sum() / b["targets"].numel()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
@@ -164,6 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--range-ref", type=float, default=RANGE_REF,
                    help="weight each point's loss by (range / this)^2, capped at 16 "
                         f"(default {RANGE_REF:g}: no range weighting)")
+    p.add_argument("--class-balance", type=float, default=0.5, metavar="POWER",
+                   help="weight a rarer object class's points by (commonest class's points / its points) "
+                        "** POWER, capped at 20 (default 0.5; 0 turns it off)")
     p.add_argument("--fg-threshold", type=float, default=None,
                    help="stored in the model: foreground when P(background) is below this "
                         "(default: argmax)")
@@ -195,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
             steps = 2000
         print(f"training on {len(real)} real and {len(synth)} synthetic frames, {steps} steps "
               f"of {args.batch}, loss {args.loss}", file=sys.stderr)
-        net, record = train(real, synth, steps=steps, batch=args.batch, lr=args.lr, seed=args.seed,
+        cw = class_weights(real + synth, args.class_balance)
+        print(f"class weights {np.round(cw, 2).tolist()}", file=sys.stderr)
+        net, record = train(real, synth, steps=steps, class_weight=cw, batch=args.batch, lr=args.lr, seed=args.seed,
                             real_fraction=args.real_fraction, minutes=args.minutes,
                             range_ref=args.range_ref,
                             progress=not args.no_progress,
@@ -214,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         "synthetic_frames": len(synth),
         "seed": args.seed, "lr": args.lr, "batch": args.batch, "real_fraction": args.real_fraction,
         "range_ref": args.range_ref,
+        "class_balance": args.class_balance, "class_weights": [round(float(v), 4) for v in cw],
         "steps": record["steps"], "seconds": record["seconds"],
         "loss_first50": record["loss_first50"], "loss_last50": record["loss_last50"],
         "torch": str(torch.__version__), "threads": torch.get_num_threads(),

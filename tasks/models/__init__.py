@@ -6,6 +6,7 @@ Boxes everywhere use the engine's layout [x, y, z, l, w, h, yaw] in the frame's 
 
 from tasks.models.geometry import BoxGeometry
 from tasks.models.images import FrameImage
+from tasks.models.learning import SegmenterModel, TrainingRun
 from tasks.models.qa import ConsensusBox, QAReport
 from tasks.models.scenes import (
     DontCareRegion,
@@ -38,7 +39,9 @@ __all__ = [
     "QAReport",
     "ReferenceBox",
     "Scene",
+    "SegmenterModel",
     "ToolSettings",
+    "TrainingRun",
     "default_ontology",  # the migrations name tasks.models.default_ontology and tasks.models.new_token
     "new_token",
 ]

@@ -28,6 +28,12 @@ class Project(models.Model):
     frames_per_task = models.PositiveSmallIntegerField(default=10, help_text="frame range of one HIT")
     gold_share = models.FloatField(default=0.1, help_text="share of frames in a task that are gold frames")
     reward_cents = models.PositiveIntegerField(default=50)
+    holdback_share = models.FloatField(
+        default=0.2, help_text="share of accepted frames never used for training: the segmenter's held-back test "
+                               "(gold frames are always held back)")
+    holdback_seed = models.IntegerField(default=0, help_text="seeds which accepted frames are held back")
+    train_on_references = models.BooleanField(
+        default=False, help_text="the imported reference boxes of this project's scenes may train its segmenter")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
