@@ -259,6 +259,19 @@ SANE_DATA_DIR = os.environ.get("SANE_DATA_DIR", str(BASE_DIR.parent / "shared" /
 # ("" = sane.proposals.MIN_SHOWN_SCORE).
 SANE_PROPOSAL_SCORER = os.environ.get("SANE_PROPOSAL_SCORER", "").strip()
 SANE_PROPOSAL_MIN_SCORE = os.environ.get("SANE_PROPOSAL_MIN_SCORE", "").strip()
+# Training a project's segmenter from its accepted labels (tasks.actions.training): the defaults under a
+# run's own settings (steps, synthetic frames added, device cpu | cuda | auto, seeds whose spread
+# promotion must beat, steps between checkpoints), the least margin a candidate must win by on the
+# held-back frames, the folder shared datasets must lie under, and how often a delivery of the job that
+# found the project busy asks again (seconds; below the broker's visibility timeout).
+SANE_TRAINING_STEPS = int(os.environ.get("SANE_TRAINING_STEPS", "1000"))
+SANE_TRAINING_SYNTHETIC = int(os.environ.get("SANE_TRAINING_SYNTHETIC", "100"))
+SANE_TRAINING_DEVICE = os.environ.get("SANE_TRAINING_DEVICE", "auto").strip() or "auto"
+SANE_TRAINING_SEEDS = [int(s) for s in env_list("SANE_TRAINING_SEEDS", ["0", "1"])]
+SANE_TRAINING_CHECKPOINT_EVERY = int(os.environ.get("SANE_TRAINING_CHECKPOINT_EVERY", "100"))
+SANE_TRAINING_MIN_MARGIN = float(os.environ.get("SANE_TRAINING_MIN_MARGIN", "0.01"))
+SANE_TRAINING_DATA_ROOT = os.environ.get("SANE_TRAINING_DATA_ROOT", "").strip() or SANE_DATA_DIR
+SANE_TRAINING_BUSY_RECHECK_SECONDS = int(os.environ.get("SANE_TRAINING_BUSY_RECHECK_SECONDS", "120"))
 # Frames whose one-click context each web process keeps in memory (LRU; ~10 MB per KITTI frame).
 SANE_CONTEXT_CACHE_FRAMES = int(os.environ.get("SANE_CONTEXT_CACHE_FRAMES", "8"))
 # Import limits (sane.io.limits.ReadLimits), checked before a point file is read whole.

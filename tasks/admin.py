@@ -1,4 +1,5 @@
-"""Admin for project managers: projects, scenes (status, progress), frames, labels, tasks, assignments."""
+"""Admin for project managers: projects (and their segmenter), scenes (status, progress), frames, labels, tasks,
+assignments."""
 
 from __future__ import annotations
 
@@ -12,7 +13,9 @@ from sane.errors import InputError
 from sane.synthetic import SyntheticConfig, make_scene
 from tasks.actions.experiments import apply_to_tasks
 from tasks.actions.importing import LABEL_MODES, import_scenes, load_for_import
+from tasks.actions.segmenters import active_model
 from tasks.actions.tasks import create_tasks_for_scene
+from tasks.actions.training import runs as training_runs
 from tasks.admin_experiments import AssignmentForm, ExperimentInline
 from tasks.jobs import queue_precompute, runs_in_process
 from tasks.models import (
@@ -60,9 +63,30 @@ class ImportForm(forms.Form):
 @admin.register(Project)
 class ProjectAdmin(admin.ModelAdmin):
     list_display = ("name", "scene_count", "assignments_per_task", "experiment_summary", "gold_share",
-                    "reward_cents", "created_at")
+                    "reward_cents", "segmenter", "created_at")
     search_fields = ("name", "description")
     inlines = [ExperimentInline]
+    actions = ["train_segmenter"]
+
+    @admin.display(description="segmenter")
+    def segmenter(self, obj):
+        """What precompute and one-click use for the project (docs/learning.md)."""
+        model = active_model(obj)
+        if model is None:
+            return "geometric"
+        return f"{model.loss}-{model.version[:12]} ({model.oneclick_segmenter} one-click" \
+               f"{', pinned' if model.pinned else ''})"
+
+    @admin.action(description="Train a segmenter on the accepted labels (promoted only if it beats the current one)")
+    def train_segmenter(self, request, queryset):
+        for project in queryset:
+            try:
+                run = training_runs.start_training(project)
+            except InputError as exc:  # busy (a run queued or running), bad settings, or nothing to train on
+                self.message_user(request, f"{project}: {exc}", messages.ERROR)
+            else:
+                self.message_user(request, f"{project}: training run {run.pk} {run.get_status_display()}; "
+                                           "progress shows under Training runs", messages.SUCCESS)
 
     @admin.display(description="experiment")
     def experiment_summary(self, obj):
@@ -257,4 +281,5 @@ class AnnotationEventAdmin(ReadOnlyAdmin):
     list_filter = ("kind",)
 
 
-from tasks import admin_qa  # noqa: E402,F401  (registers the QA reports, consensus boxes, label export)
+# registers the QA reports, consensus boxes and label export; the segmenter models and training runs
+from tasks import admin_learning, admin_qa  # noqa: E402,F401

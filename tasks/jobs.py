@@ -9,7 +9,7 @@ import subprocess
 import sys
 import threading
 
-from celery import chord, current_app, shared_task
+from celery import current_app, shared_task
 from django.conf import settings
 from django.db import close_old_connections, connection
 
@@ -17,10 +17,11 @@ import sane
 from tasks.actions import precompute
 from tasks.models import Scene
 from tasks.qa_jobs import qa_sweep, run_task_qa_job
+from tasks.training_jobs import train_segmenter
 
-# Celery looks for jobs in each app's ``jobs`` module: naming the QA jobs here registers them.
+# Celery looks for jobs in each app's ``jobs`` module: naming the QA and training jobs here registers them.
 __all__ = ["health_check", "precompute_frame", "precompute_tracks", "precompute_failed", "start_precompute",
-           "queue_precompute", "detach_precompute", "qa_sweep", "run_task_qa_job"]
+           "queue_precompute", "detach_precompute", "qa_sweep", "run_task_qa_job", "train_segmenter"]
 
 log = logging.getLogger(__name__)
 
@@ -53,12 +54,9 @@ def start_precompute(scene):
     With a broker this queues the chord and returns at once; with none (the embedded default) the jobs
     run here, in-process, before it returns (``queue_precompute`` runs them in the background instead).
     """
-    version = precompute.model_version()
+    version = precompute.model_version(scene.project)  # the project's active model, else the geometric default
     precompute.reset_progress(scene)
-    frame_ids = list(scene.frames.order_by("index").values_list("pk", flat=True))
-    header = [precompute_frame.si(fid, version) for fid in frame_ids]
-    body = precompute_tracks.s(scene.pk, version)
-    return chord(header)(body.on_error(precompute_failed.s(scene_id=scene.pk)))
+    return precompute.launch(scene, version)
 
 
 def runs_in_process() -> bool:

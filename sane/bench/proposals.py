@@ -56,14 +56,17 @@ def evaluable(frame, boxes: np.ndarray, counts: np.ndarray, min_points: int) -> 
 
 
 def evaluate_proposals(scenes, scorers: dict, min_score: float = MIN_SHOWN_SCORE, match_iou: float = 0.3,
-                       min_points: int = SHOWN_MIN_POINTS) -> dict:
-    """The benchmark's result for already built scorers {name: Segmenter or None (geometric)}."""
+                       min_points: int = SHOWN_MIN_POINTS, segmenter=None) -> dict:
+    """The benchmark's result for already built scorers {name: Segmenter or None (geometric)}.
+
+    ``segmenter``: what proposes (``propose_frame``'s; None: the default geometric one), given
+    by a caller that reuses its segmentation elsewhere (held-back judging)."""
     per = {name: {"scores": [], "seconds": []} for name in scorers}
     truth_all, obj_ious, n_objects, ceiling = [], [], 0, 0
     for scene in scenes:
         for frame in scene.frames:
             points = frame.points
-            prop = propose_frame(points)
+            prop = propose_frame(points, segmenter)
             lab = frame.labels
             ref_keep = [m for m, c in enumerate(lab.classes) if c != "DontCare"]
             ref = np.asarray(lab.boxes, dtype=np.float64).reshape(-1, 7)[ref_keep]

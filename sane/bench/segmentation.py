@@ -26,7 +26,7 @@ from sane.segmentation.base import BACKGROUND, CLASS_NAMES, get_segmenter
 from sane.segmentation.targets import IGNORE, point_targets
 
 
-class _Cached:
+class CachedSegmenter:
     """A segmenter that remembers its result per point array (one-click re-asks per frame)."""
 
     def __init__(self, seg):
@@ -64,6 +64,31 @@ def foreground_scores(pred_ids: np.ndarray, targets: np.ndarray) -> dict:
     return out
 
 
+class ForegroundPool:
+    """``foreground_scores`` pooled over frames: add each frame's prediction, then ``summary``."""
+
+    def __init__(self):
+        self.tot = {"tp": 0, "fp": 0, "fn": 0}
+        self.cls = {c: [0, 0] for c in CLASS_NAMES if c != BACKGROUND}
+        self.has_classes = False  # whether any point got an object class (not only UNKNOWN_FOREGROUND)
+
+    def add(self, pred_ids: np.ndarray, targets: np.ndarray) -> None:
+        sc = foreground_scores(pred_ids, targets)
+        for k in self.tot:
+            self.tot[k] += sc[k]
+        for c in self.cls:
+            self.cls[c][0] += sc[f"c{c}"][0]
+            self.cls[c][1] += sc[f"c{c}"][1]
+        self.has_classes |= bool(np.any(pred_ids > BACKGROUND))
+
+    def summary(self) -> dict:
+        """fg_iou, fg_precision, fg_recall, and class_iou per class name (None without classes)."""
+        tp, fp, fn = self.tot["tp"], self.tot["fp"], self.tot["fn"]
+        classes = {CLASS_NAMES[c]: _ratio(i, u) for c, (i, u) in self.cls.items()} if self.has_classes else None
+        return {"fg_iou": _ratio(tp, tp + fp + fn), "fg_precision": _ratio(tp, tp + fp),
+                "fg_recall": _ratio(tp, tp + fn), "class_iou": classes}
+
+
 def _ratio(a: float, b: float) -> float:
     return float(a / b) if b else 0.0
 
@@ -93,35 +118,28 @@ def evaluate_segmenters(scenes, segmenters: dict, min_points: int = 20) -> dict:
         f.drop_points()
     result = {"frames": len(frames), "segmenters": {}}
     for name, seg in segmenters.items():
-        cached = _Cached(seg)
-        tot = {"tp": 0, "fp": 0, "fn": 0}
-        cls = {c: [0, 0] for c in CLASS_NAMES if c != BACKGROUND}
-        has_classes = False
+        cached = CachedSegmenter(seg)
+        pool = ForegroundPool()
         for f, t in zip(frames, targets):
             res = cached.segment(f.points)
             f.drop_points()
-            sc = foreground_scores(res.class_ids, t)
-            for k in tot:
-                tot[k] += sc[k]
-            for c in cls:
-                cls[c][0] += sc[f"c{c}"][0]
-                cls[c][1] += sc[f"c{c}"][1]
-            has_classes |= bool(np.any(res.class_ids > BACKGROUND))
+            pool.add(res.class_ids, t)
+        fg = pool.summary()
         oc = evaluate_oneclick(scenes, cached, None, min_points, dbscan=False)
         entry = {
-            "fg_iou": _ratio(tot["tp"], tot["tp"] + tot["fp"] + tot["fn"]),
+            "fg_iou": fg["fg_iou"],
             "oneclick_mean_iou": oc["mean_iou"],
             "oneclick_recall_50": oc["recall_50"],
             "ms_per_frame": float(np.mean(cached.seconds) * 1000.0) if cached.seconds else 0.0,
-            "fg_precision": _ratio(tot["tp"], tot["tp"] + tot["fp"]),
-            "fg_recall": _ratio(tot["tp"], tot["tp"] + tot["fn"]),
+            "fg_precision": fg["fg_precision"],
+            "fg_recall": fg["fg_recall"],
             "oneclick_std_iou": oc["std_iou"],
             "oneclick_recall_70": oc["recall_70"],
             "oneclick_objects": oc["objects"],
             "version": cached.version,
         }
-        if has_classes:
-            entry["class_iou"] = {CLASS_NAMES[c]: _ratio(i, u) for c, (i, u) in cls.items()}
+        if fg["class_iou"] is not None:
+            entry["class_iou"] = fg["class_iou"]
         model = getattr(seg, "path", None)
         if model:
             entry["model"] = model

@@ -67,7 +67,7 @@ def get_segmenter(name: str, **kwargs) -> Segmenter:
     if name not in _REGISTRY:
         # modules register themselves on import; import lazily so torch loads only when asked
         module = {"geometric": "sane.segmentation.geometric", "ce": "sane.segmentation.learned",
-                  "denoise": "sane.segmentation.learned"}.get(name)
+                  "denoise": "sane.segmentation.learned", "hybrid": "sane.segmentation.hybrid"}.get(name)
         if module:
             importlib.import_module(module)
     if name not in _REGISTRY:

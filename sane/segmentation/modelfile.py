@@ -9,6 +9,7 @@ would label points wrongly without any error.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
 
@@ -24,9 +25,10 @@ FORMAT_VERSION = 1
 CLASSES = [CLASS_NAMES[i] for i in sorted(CLASS_NAMES)]
 
 
-def save_model(path, net: RangeUNet, *, cols: int, loss: str, params: dict | None, meta: dict,
-               fg_threshold: float | None = None, class_threshold: float | None = None) -> None:
-    """Write the model file atomically (a temporary file renamed over ``path``)."""
+def model_bytes(net: RangeUNet, *, cols: int, loss: str, params: dict | None, meta: dict,
+                fg_threshold: float | None = None, class_threshold: float | None = None) -> bytes:
+    """The model file's bytes. They depend only on the arguments (torch writes no time stamps),
+    so a deterministic training run gives the same file, and the same ``file_version``."""
     payload = {
         "format": FORMAT,
         "version": FORMAT_VERSION,
@@ -43,12 +45,38 @@ def save_model(path, net: RangeUNet, *, cols: int, loss: str, params: dict | Non
     }
     buf = io.BytesIO()
     torch.save(payload, buf)
+    return buf.getvalue()
+
+
+def write_atomic(path, data: bytes) -> None:
+    """Write ``data`` to a temporary file renamed over ``path``: a reader never sees half a file."""
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = f"{path}.tmp{os.getpid()}"
     with open(tmp, "wb") as fh:
-        fh.write(buf.getvalue())
+        fh.write(data)
     os.replace(tmp, path)
+
+
+def save_model(path, net: RangeUNet, *, cols: int, loss: str, params: dict | None, meta: dict,
+               fg_threshold: float | None = None, class_threshold: float | None = None) -> None:
+    """Write the model file atomically (a temporary file renamed over ``path``)."""
+    write_atomic(path, model_bytes(net, cols=cols, loss=loss, params=params, meta=meta,
+                                   fg_threshold=fg_threshold, class_threshold=class_threshold))
+
+
+def file_version(path_or_bytes) -> str:
+    """sha256 hex of a model file's bytes (given the bytes or a path): the model's version."""
+    if isinstance(path_or_bytes, bytes | bytearray | memoryview):
+        data = bytes(path_or_bytes)
+    else:
+        path = os.fspath(path_or_bytes)
+        try:
+            with open(path, "rb") as fh:
+                data = fh.read()
+        except OSError as exc:
+            raise ModelError(f"{path}: cannot read the model file ({exc.strerror or exc})") from None
+    return hashlib.sha256(data).hexdigest()
 
 
 def load_model(path) -> tuple[RangeUNet, dict]:

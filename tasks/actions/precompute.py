@@ -2,15 +2,19 @@
 
 Every step is keyed by (frame or scene, step, model version) in PrecomputeRun: a step that already
 ran is skipped, and a step that died half-way left nothing (each writes in one transaction), so a
-redelivered job simply runs again.
+redelivered job simply runs again. The segmenters and the version are the scene's project's
+(``tasks.actions.segmenters``: the geometric default, or the project's active model); after a
+promotion ``rerun_unannotated`` recomputes the frames no worker has started on.
 """
 
 from __future__ import annotations
 
 import gzip
+import logging
 import time
 
 import numpy as np
+from celery import chord, current_app
 from django.conf import settings
 from django.core.exceptions import ImproperlyConfigured
 from django.db import IntegrityError, transaction
@@ -18,9 +22,12 @@ from django.db.models import F
 
 from sane import proposals
 from sane.oneclick import build_context
+from tasks.actions import segmenters
 from tasks.actions.annotation.contexts import precomputed_segmentation, store_frame_context
 from tasks.actions.frames import load_frame_points, save_file
-from tasks.models import Frame, PrecomputeRun, Proposal, Scene
+from tasks.models import AnnotationTask, Assignment, Frame, PrecomputeRun, Project, Proposal, Scene
+
+log = logging.getLogger(__name__)
 
 FRAME_STEP = "frame"
 TRACKS_STEP = "tracks"
@@ -28,12 +35,13 @@ TRACKS_STEP = "tracks"
 
 def scorer_name() -> str:
     """The segmenter that scores proposals (settings.SANE_PROPOSAL_SCORER, else the engine's)."""
-    return getattr(settings, "SANE_PROPOSAL_SCORER", "") or proposals.DEFAULT_SCORER
+    return segmenters.settings_scorer_name()
 
 
-def min_shown_score() -> float:
-    """The score below which the tool hides a proposal; 0 when nothing learned scored them."""
-    if scorer_name() == proposals.NO_SCORER:
+def min_shown_score(project: Project | None = None) -> float:
+    """The score below which the tool hides a proposal; 0 when nothing learned scored them (an
+    active model of ``project`` scores them)."""
+    if not segmenters.uses_learned_scores(project):
         return 0.0
     raw = getattr(settings, "SANE_PROPOSAL_MIN_SCORE", "")
     try:
@@ -42,9 +50,10 @@ def min_shown_score() -> float:
         raise ImproperlyConfigured(f"SANE_PROPOSAL_MIN_SCORE must be a number, not {raw!r}") from None
 
 
-def model_version() -> str:
-    """Names the engine pieces that produce proposals; a new version recomputes everything."""
-    return proposals.proposer_version(scorer_name())
+def model_version(project: Project | None = None) -> str:
+    """Names the engine pieces that produce the project's proposals (no project: the geometric
+    default's); a new version recomputes everything."""
+    return segmenters.project_version(project)
 
 
 def mark_scene(scene_id: int, status: str, message: str = "", progress: float | None = None) -> None:
@@ -62,12 +71,13 @@ def _update_progress(scene_id: int, version: str) -> None:
 
 
 def precompute_frame(frame_id: int, version: str) -> dict:
-    frame = Frame.objects.select_related("scene").get(pk=frame_id)
+    frame = Frame.objects.select_related("scene__project").get(pk=frame_id)
     if PrecomputeRun.objects.filter(frame=frame, step=FRAME_STEP, model_version=version).exists():
         return {"frame": frame_id, "skipped": True}
     started = time.perf_counter()
+    segs = segmenters.segmenters_for_version(frame.scene.project, version)
     points = load_frame_points(frame)
-    result = proposals.propose_frame(points, scorer=proposals.get_scorer(scorer_name()))
+    result = proposals.propose_frame(points, segmenter=segs.oneclick, scorer=segs.scorer)
     seg_blob = gzip.compress(result.class_ids.astype(np.int8).tobytes(), mtime=0)
     seg_name = save_file(f"segmentation/scene-{frame.scene_id}/{frame.index:06d}.seg.gz", seg_blob)
     # the one-click context of the frame, built here once so no click request pays for it
@@ -113,6 +123,9 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
     poses = [f.pose_array() for f in frames] if scene.has_poses else None
     times = [f.timestamp if f.timestamp is not None else 0.1 * f.index for f in frames]
     linked = proposals.link_tracks(boxes, classes, poses=poses, timestamps=times, scores_per_frame=scores)
+    # gaps are filled only on frames of this version: a rerun that left a worker's frame alone adds nothing there
+    done = set(PrecomputeRun.objects.filter(scene=scene, step=FRAME_STEP, model_version=version)
+               .values_list("frame_id", flat=True))
     try:
         with transaction.atomic():
             Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACKED, model_version=version).delete()
@@ -124,7 +137,7 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
                 Proposal(frame=frames[fi], kind=Proposal.Kind.TRACKED, ordinal=i, track_key=int(key),
                          class_name=cls, score=float(score), model_name="tracker", model_version=version,
                          **Proposal.geometry_kwargs(box))
-                for fi, items in enumerate(linked.filled)
+                for fi, items in enumerate(linked.filled) if frames[fi].pk in done
                 for i, (key, box, cls, score) in enumerate(items)
             ])
             PrecomputeRun.objects.create(scene=scene, frame=None, step=TRACKS_STEP, model_version=version,
@@ -139,3 +152,58 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
 
 def reset_progress(scene: Scene) -> None:
     Scene.objects.filter(pk=scene.pk).update(status=Scene.Status.QUEUED, status_message="", progress=F("progress") * 0)
+
+
+def launch(scene: Scene, version: str, frame_ids=None):
+    """Queue one job per frame (all of the scene's, or ``frame_ids``), then link tracks once they are
+    done (a chord), under ``version``. With no broker the jobs run here before it returns. The jobs
+    are named, not imported: tasks.jobs imports this module."""
+    app = current_app
+    if frame_ids is None:
+        frame_ids = scene.frames.order_by("index").values_list("pk", flat=True)
+    header = [app.signature("tasks.precompute_frame", args=(fid, version), immutable=True) for fid in frame_ids]
+    body = app.signature("tasks.precompute_tracks", args=(scene.pk, version))
+    if not header:  # nothing per frame left: only the tracks
+        return app.signature("tasks.precompute_tracks", args=([], scene.pk, version)).apply_async()
+    return chord(header, app=app)(body.on_error(app.signature("tasks.precompute_failed",
+                                                              kwargs={"scene_id": scene.pk})))
+
+
+def started_frames(project: Project):
+    """Frame ids a worker has started on: in a task with an assignment in progress, submitted or approved."""
+    busy = (Assignment.Status.IN_PROGRESS, Assignment.Status.SUBMITTED, Assignment.Status.APPROVED)
+    ids = set()
+    for scene_id, start, end in (AnnotationTask.objects.filter(scene__project=project, assignments__status__in=busy)
+                                 .values_list("scene_id", "frame_start", "frame_end").distinct()):
+        ids.update(Frame.objects.filter(scene_id=scene_id, index__gte=start, index__lte=end)
+                   .values_list("pk", flat=True))
+    return ids
+
+
+def rerun_unannotated(project: Project) -> int:
+    """Precompute the project's current version on every frame no worker has started on (after a
+    promotion), in the scenes that were precomputed or are being; returns how many frames were
+    queued. Idempotent: frames that have the version already are not queued again."""
+    version = model_version(project)
+    started = started_frames(project)
+    queued = 0
+    for scene in Scene.objects.filter(project=project).exclude(
+            status__in=(Scene.Status.IMPORTED, Scene.Status.FAILED)).order_by("pk"):
+        done = set(PrecomputeRun.objects.filter(scene=scene, step=FRAME_STEP, model_version=version)
+                   .values_list("frame_id", flat=True))
+        todo = [fid for fid in scene.frames.order_by("index").values_list("pk", flat=True)
+                if fid not in started and fid not in done]
+        tracks = PrecomputeRun.objects.filter(scene=scene, frame=None, step=TRACKS_STEP, model_version=version)
+        if not todo and (not done or tracks.exists()):
+            continue
+        reset_progress(scene)
+        queued += len(todo)
+        if not current_app.conf.task_always_eager:
+            launch(scene, version, todo)
+            continue
+        try:  # no broker: the jobs run here, and an eager job calls no error callback
+            launch(scene, version, todo)
+        except Exception as exc:  # noqa: BLE001 - shown on the scene; the other scenes still run
+            log.exception("precompute rerun of scene %s failed", scene.pk)
+            mark_scene(scene.pk, Scene.Status.FAILED, f"{exc.__class__.__name__}: {exc}")
+    return queued

@@ -90,7 +90,7 @@ def assignment_payload(request, assignment) -> dict:
         "features": act.tool_features(assignment),
         "trackers": act.tool_trackers(assignment),
         "limits": act.carry_limits(),
-        "proposal_min_score": precompute.min_shown_score(),
+        "proposal_min_score": precompute.min_shown_score(assignment.task.scene.project),
         "settings": act.tool_settings(assignment),
         "visited_frames": list(assignment.visited_frames or []),
         "last_frame": assignment.last_frame,

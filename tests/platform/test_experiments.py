@@ -193,6 +193,7 @@ def _project_form(project, **inline) -> dict:
     return {"name": project.name, "description": "", "ontology": '["Car", "Van"]', "oneclick_params": "{}",
             "tracking_params": "{}", "default_tracker": "guided", "assignments_per_task": "3",
             "frames_per_task": "10", "gold_share": "0.1", "reward_cents": "50",
+            "holdback_share": "0.2", "holdback_seed": "0",
             "experiment-TOTAL_FORMS": "1", "experiment-INITIAL_FORMS": "0", "experiment-MIN_NUM_FORMS": "0",
             "experiment-MAX_NUM_FORMS": "1", **{f"experiment-0-{k}": v for k, v in inline.items()}}
 
