@@ -58,3 +58,15 @@ def eager_platform_jobs():
     app.conf.task_always_eager, app.conf.task_eager_propagates = True, True
     yield
     app.conf.task_always_eager, app.conf.task_eager_propagates = previous
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Training is bit-reproducible (a resumed run equals an uninterrupted one) at one torch thread:
+    with more, a resumed run agrees only to about 1e-6, as the threads' partial sums differ."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

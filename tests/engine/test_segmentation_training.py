@@ -119,7 +119,7 @@ def load_model_bytes(blob):
 # --- checkpoints and resuming ---------------------------------------------------------------
 
 
-def test_a_killed_run_resumed_from_its_checkpoint_gives_the_same_model(frames):
+def test_a_killed_run_resumed_from_its_checkpoint_gives_the_same_model(frames, one_torch_thread):
     stored, seen = {}, []
     straight = train_model(frames, TINY, checkpoint=lambda blob, step: stored.__setitem__(step, blob),
                            checkpoint_every=5, progress=lambda *a: seen.append(a))

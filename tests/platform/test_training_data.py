@@ -25,9 +25,11 @@ TINY = {"widths": [4, 8, 8, 8], "batch": 2, "synthetic": 1, "steps": 4, "seeds":
 
 
 def make_reviewed_project(name: str = "learn", frames: int = 4, per_task: int = 4, shift: float = 0.0,
-                          review: bool = True, **fields) -> Project:
+                          review: bool = True, gold: int | None = None, **fields) -> Project:
     """A synthetic project whose tasks a staff annotator did (the reference boxes, moved ``shift`` metres
-    along x) and a reviewer accepted; ``review=False`` leaves them submitted but not reviewed."""
+    along x) and a reviewer accepted; ``review=False`` leaves them submitted but not reviewed. ``gold``
+    fixes every task's gold frame (by default the tasks pick theirs, seeded by database ids, which
+    depend on the tests run before)."""
     project = Project.objects.create(name=name, frames_per_task=per_task, assignments_per_task=1,
                                      **{"holdback_share": 0.0, **fields})
     import_test_scenes(SYNTHETIC, name, frames=frames)
@@ -35,6 +37,8 @@ def make_reviewed_project(name: str = "learn", frames: int = 4, per_task: int = 
     for scene in Scene.objects.filter(project=project):
         for task in create_tasks_for_scene(scene):
             AnnotationTask.objects.filter(pk=task.pk).update(status=AnnotationTask.Status.PUBLISHED)
+            if gold is not None:
+                AnnotationTask.objects.filter(pk=task.pk).update(gold_frames=[gold])
             a = Assignment.objects.create(task=task, user=user, status=Assignment.Status.SUBMITTED)
             refs = ReferenceBox.objects.filter(frame__scene=scene, frame__index__gte=task.frame_start,
                                                frame__index__lte=task.frame_end).select_related("frame")

@@ -1,6 +1,6 @@
 """The loop: accepted labels train a segmenter, the held-back frames judge it, the winner is promoted.
 
-A tiny network (``TINY``) trained 20 steps on the three accepted frames of a synthetic project ranks
+A tiny network (``TINY``) trained 40 steps on the three accepted frames of a synthetic project ranks
 the held-back gold frame's proposals better than their geometric confidence does, by more than the
 spread of its two seeds: it is promoted. One step of training is no better than geometric: it is not."""
 
@@ -28,17 +28,21 @@ def starts_from_geometric(settings):
     shipped scorer)."""
     settings.SANE_PROPOSAL_SCORER = "none"
 
-# 20 steps at a high learning rate: enough for the tiny network to learn what foreground looks like.
-LEARNS = {**TINY, "steps": 20, "lr": 0.03, "seeds": [0, 1], "checkpoint_every": 10}
+# 40 steps at a high learning rate: enough for the tiny network to learn what foreground looks like
+# whichever of the 4 frames is the held-back gold frame (at 20 steps only 2 of the 4 choices won).
+# The gold frame is fixed (frame 0): left to the task it is drawn from database ids, which depend
+# on the tests run before; and one torch thread keeps the runs bit-reproducible.
+LEARNS = {**TINY, "steps": 40, "lr": 0.03, "seeds": [0, 1], "checkpoint_every": 10}
 
 
-def test_a_segmenter_trained_on_accepted_labels_is_promoted(media_dir, django_capture_on_commit_callbacks):
-    project = make_reviewed_project()
+def test_a_segmenter_trained_on_accepted_labels_is_promoted(media_dir, django_capture_on_commit_callbacks,
+                                                            one_torch_thread):
+    project = make_reviewed_project(gold=0)
     with django_capture_on_commit_callbacks() as callbacks:
         run = runs.start_training(project, LEARNS)  # no broker: the job runs here
     run.refresh_from_db()
     assert run.status == TrainingRun.Status.DONE and run.progress == 1.0 and run.message.startswith("promoted")
-    assert run.resumed == 0 and run.checkpoint_step == 20 and run.heartbeat_at and run.finished_at
+    assert run.resumed == 0 and run.checkpoint_step == 40 and run.heartbeat_at and run.finished_at
     judged = run.result["judged"]
     assert judged["outcome"] == "promoted"
     models = {m.settings["seed"]: m for m in SegmenterModel.objects.filter(training_run=run)}

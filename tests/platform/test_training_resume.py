@@ -43,10 +43,10 @@ def _wait_for_checkpoint(proc, run_filter, timeout=120.0) -> TrainingRun:
 
 
 @pytest.mark.django_db(transaction=True)  # the subprocess reads and writes the same database
-def test_a_killed_training_job_resumes_from_its_checkpoint(media_dir, tmp_path):
+def test_a_killed_training_job_resumes_from_its_checkpoint(media_dir, tmp_path, one_torch_thread):
     project = make_reviewed_project("resume")
     env = {**os.environ, "DATABASE_URL": worker_database_url(), "MEDIA_ROOT": str(media_dir),
-           "CELERY_BROKER_URL": "", "PYTHONUNBUFFERED": "1"}
+           "CELERY_BROKER_URL": "", "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen(  # noqa: S603 - our own interpreter and command
         [sys.executable, str(ROOT / "manage.py"), "train_segmenter", "--project", "resume", "--here",
          "--train-settings", json.dumps(SETTINGS)],
