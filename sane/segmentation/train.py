@@ -126,7 +126,7 @@ def train(real: list[Sample], synth: list[Sample], *, steps: int, batch: int = 4
     ``all_around[i]``: real frame i is labelled all around (no camera), so it is cropped at any
     azimuth (default: by name, as synthetic frames). ``checkpoint(blob, step)`` is called every
     ``checkpoint_every`` steps; ``resume=blob`` continues such a run, bit-identically on the CPU
-    without ``minutes``; ``identity`` (extra settings the data was made with) must match too.
+    at one torch thread without ``minutes``; ``identity`` (extra settings the data was made with) must match too.
     ``on_step(step, steps, loss)`` follows the progress."""
     if not real and not synth:
         raise InputError("no training frames: give --data folders with labels or --synthetic N")
