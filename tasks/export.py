@@ -45,8 +45,8 @@ from sane.scene import Frame as EngineFrame
 from sane.scene import FrameImage as EngineFrameImage
 from sane.scene import Scene as EngineScene
 from tasks.actions.frames import load_frame_points
-from tasks.models import AnnotationTask, DontCareRegion, Frame, Project, Scene
-from tasks.qa import latest_report, task_result
+from tasks.models import DontCareRegion, Frame, Project, Scene
+from tasks.qa import reviewed_tasks
 
 FORMATS = ("kitti-object", "kitti-tracking", "json")
 LINK_IOU = 0.3  # a track crosses a task boundary when its boxes overlap this much
@@ -98,19 +98,6 @@ class SceneLabels:
         return sum(len(v) for v in self.labels.values())
 
 
-def exported_tasks(scene: Scene) -> list[tuple[AnnotationTask, list]]:
-    """(task, accepted boxes) of the scene's tasks that have a review result."""
-    out = []
-    for task in scene.tasks.order_by("frame_start"):
-        report = latest_report(task)
-        if report is None:
-            continue
-        accepted = task_result(task)
-        if accepted or task.status == AnnotationTask.Status.REVIEWED:
-            out.append((task, accepted))
-    return out
-
-
 def _world(boxes: np.ndarray, frame: Frame) -> np.ndarray:
     pose = frame.pose_array()
     return boxes if pose is None else transform_boxes(boxes, pose)
@@ -125,7 +112,7 @@ def scene_labels(scene: Scene) -> SceneLabels:
         dontcare.setdefault(region.frame.index, []).append(region.bbox2d)
     next_id = 0
     prev_task, prev_last = None, None  # previous task and its last frame's (ids, boxes)
-    for task, accepted in exported_tasks(scene):
+    for task, accepted in reviewed_tasks(scene):
         by_frame: dict[int, list] = {}
         for cb in accepted:
             by_frame.setdefault(cb.frame.index, []).append(cb)

@@ -199,3 +199,16 @@ def scores_of(result: QAResult, w: str) -> dict:
         "gold_iou": gold.get("mean_iou") if gold.get("objects") else None,
         "gold_recall": gold.get("recall_50") if gold.get("objects") else None,
     }
+
+
+def reviewed_tasks(scene) -> list[tuple[AnnotationTask, list]]:
+    """(task, accepted boxes) of the scene's tasks that have a review result: what the export writes
+    and what trains the project's segmenter."""
+    out = []
+    for task in scene.tasks.order_by("frame_start"):
+        if latest_report(task) is None:
+            continue
+        accepted = task_result(task)
+        if accepted or task.status == AnnotationTask.Status.REVIEWED:
+            out.append((task, accepted))
+    return out

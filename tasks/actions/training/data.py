@@ -27,7 +27,7 @@ from sane.scene import Frame as EngineFrame
 from sane.segmentation.holdout import held_back
 from tasks.actions.frames import load_frame_points
 from tasks.models import AnnotationTask, Frame, Project, ReferenceBox
-from tasks.qa import gold_frames, latest_report, task_result
+from tasks.qa import gold_frames, reviewed_tasks
 
 ACCEPTED, REFERENCE, GOLD = "accepted", "reference", "gold"
 
@@ -77,18 +77,6 @@ def engine_frame(row: Frame, labels: Labels) -> EngineFrame:
                        load_points=functools.partial(load_frame_points, row), labels=labels,
                        pose=row.pose_array(), timestamp=row.timestamp, calib=camera_calibration(row),
                        source=row.point_file.name)
-
-
-def reviewed_tasks(scene) -> list[tuple[AnnotationTask, list]]:
-    """(task, accepted boxes) of the scene's tasks with a review result: as ``tasks.export.exported_tasks``."""
-    out = []
-    for task in scene.tasks.order_by("frame_start"):
-        if latest_report(task) is None:
-            continue
-        accepted = task_result(task)
-        if accepted or task.status == AnnotationTask.Status.REVIEWED:
-            out.append((task, accepted))
-    return out
 
 
 def _accepted(project: Project) -> dict[int, tuple[Frame, list]]:
