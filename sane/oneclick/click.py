@@ -2,7 +2,8 @@
 
 Steps: check the click; seed with the foreground near it; grow every seed group and keep the one
 that is large and near (a lone point seen through a window does not win over the car body); when
-that group is tiny, snap to the group whose face crosses the click's line of sight; split a
+that group is tiny, snap to the group whose face crosses the click's line of sight; grow a
+vehicle piece shorter than any car again at a wider radius (a dark car in pieces); split a
 cluster larger than any plausible object by cutting it with a smaller radius (two parked cars, a
 car against a hedge), and a group of people by their heads (apart, or touching: their height
 profile, see ``people``); drop a pole from a person; fit the box (see ``fit``; ``heading`` picks
@@ -233,7 +234,8 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict,
     else:  # a low object (or a click at its foot): let everything carry the growing
         body = None
     seeds = seeds[np.argsort(((ctx.vox_centres[seeds] - click) ** 2).sum(axis=1))]
-    radius = growth_radius(ctx.vox_range, prm.radius, prm.radius_per_metre, prm.max_radius)
+    per_metre = ctx.radius_per_metre(prm)
+    radius = growth_radius(ctx.vox_range, prm.radius, per_metre, prm.max_radius)
     comps = grow_components(ctx.tree, ctx.grow_xyz, radius, seeds, allowed=body, click_xy=click,
                             max_extent=prm.max_extent, max_size=MAX_CLUSTER_VOXELS)
     diag["seed_groups"] = len(comps)
@@ -249,7 +251,7 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict,
     cls = known or cls
     whole = cluster
     # the radius the cluster was grown with, where the click is; each round cuts it again
-    r = float(growth_radius(np.hypot(*click[:2]), prm.radius, prm.radius_per_metre, prm.max_radius))
+    r = float(growth_radius(np.hypot(*click[:2]), prm.radius, per_metre, prm.max_radius))
     rounds = 0
     while _oversize(rect, cls) and r * prm.split_factor >= prm.min_split_radius:
         r *= prm.split_factor
@@ -279,7 +281,33 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict,
             cluster = group
         diag["people_split"] = bool(cluster.size < group.size)
     diag["_cut"] = np.setdiff1d(whole, cluster)
+    if rounds == 0 and not diag.get("people_split") and prm.complete_factor > 1.0:
+        cluster = _complete_vehicle(ctx, cluster, click, prm, body, r, known, diag)
     return cluster
+
+
+def _complete_vehicle(ctx, cluster, click, prm, body, r, known, diag):
+    """A fragment of a vehicle (shorter than the class's smallest member) grown again at a wider
+    radius; the wider cluster is kept when it is still one vehicle of that class's size."""
+    rect, top, cls = _shape(ctx, cluster, prm)
+    cls = known or cls
+    if cls not in SIZE_PRIORS or cls not in VEHICLE_CLASSES:
+        return cluster
+    prior = SIZE_PRIORS[cls]
+    if max(rect.extent) >= prior.min_length:
+        return cluster
+    radii = np.full(ctx.grow_xyz.shape[0], min(r * prm.complete_factor, prm.complete_max_radius))
+    comps = grow_components(ctx.tree, ctx.grow_xyz, radii, cluster, allowed=body, click_xy=click,
+                            max_extent=prior.max_length, max_size=MAX_CLUSTER_VOXELS)
+    wider = comps[0]
+    gained = _n_points(ctx, wider) - _n_points(ctx, cluster)
+    if gained < max(MERGE_MIN_POINTS, prm.complete_min_share * _n_points(ctx, cluster)):
+        return cluster
+    rect2, top2, cls2 = _shape(ctx, wider, prm)
+    if _too_big(rect2.extent, prior) or top2 > top + prm.complete_top_margin or cls2 not in VEHICLE_CLASSES:
+        return cluster
+    diag["completed_voxels"] = int(wider.size - cluster.size)
+    return wider
 
 
 def _dbscan(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict):

@@ -17,6 +17,7 @@ from scipy.spatial import cKDTree
 from sane.errors import InputError
 from sane.ground import GroundModel, estimate_ground
 from sane.oneclick.params import OneClickParams
+from sane.oneclick.scanner import ring_spacing
 from sane.segmentation.base import SegmentationResult, get_segmenter
 
 FREE, HIDDEN, UNKNOWN = 0, 1, 2
@@ -94,10 +95,16 @@ class FrameContext:
     bounds: np.ndarray  # (2, 3) min and max of the finite points
     segmenter: str = ""
     timings_ms: dict = field(default_factory=dict)
+    ring_spacing: float = 0.0  # radians between the scanner's rings, read from the points (0: unknown)
 
     @property
     def n_voxels(self) -> int:
         return int(self.vox_centres.shape[0])
+
+    def radius_per_metre(self, params: OneClickParams) -> float:
+        """The growing radius's share of the range for this frame's scanner: the parameter, or
+        ``ring_gap_factor`` ring spacings where the rings lie further apart (a 32-beam scanner)."""
+        return max(params.radius_per_metre, params.ring_gap_factor * self.ring_spacing)
 
     def to_grow(self, xyz) -> np.ndarray:
         """A position in the growing space (z scaled)."""
@@ -185,6 +192,7 @@ def build_context(points, segmenter=None, params: OneClickParams | None = None,
     t3 = time.perf_counter()
     rimg = RangeImage.build(xyz_all[finite])
     timings["range_image"] = (time.perf_counter() - t3) * 1000.0
+    rings = ring_spacing(xyz_all)
     bounds = (np.stack([xyz_all[finite].min(axis=0), xyz_all[finite].max(axis=0)])
               if finite.any() else np.zeros((2, 3)))
     timings["total"] = (time.perf_counter() - t0) * 1000.0
@@ -193,5 +201,5 @@ def build_context(points, segmenter=None, params: OneClickParams | None = None,
         voxel=v, vox_centres=centres, vox_of_fg=vox_of_fg, vox_order=order, vox_start=start,
         vox_range=np.hypot(centres[:, 0], centres[:, 1]), vox_hag=ground.height_above(centres),
         grow_xyz=grow_xyz, z_scale=prm.grow_z_scale, tree=tree, range_image=rimg,
-        bounds=bounds, segmenter=seg_name, timings_ms=timings,
+        bounds=bounds, segmenter=seg_name, timings_ms=timings, ring_spacing=rings,
     )

@@ -26,6 +26,10 @@ class OneClickParams:
     """The radius is max(radius, radius_per_metre * range): a 64-beam scanner's rings are ~0.4 deg
     apart, so a far car's scan lines lie 0.007 m per metre of range apart (0.35 m at 50 m, more
     where a ring misses) and a fixed radius breaks sparse far cars into pieces."""
+    ring_gap_factor: float = 1.5
+    """... and at least this many of the frame's ring spacings per metre (``scanner``: read from
+    the points): a 32-beam scanner's rings lie three times further apart than a 64-beam one's, and
+    a radius set for the 64 beams breaks its objects into rings. 0 turns the scanner's share off."""
     max_radius: float = 0.9
     """Upper bound of the range-dependent radius (m)."""
     max_extent: float = 9.0
@@ -71,6 +75,20 @@ class OneClickParams:
     """Add the foreground lying where the fitted object may hide (behind its seen faces, up to its
     class size, where the scanner did not see through) and fit again: sparse far cars and dark
     cars fall into pieces the growing radius does not bridge."""
+    complete_factor: float = 2.0
+    """A vehicle cluster shorter than its class's smallest member is grown again at this many
+    times the radius (``click._complete_vehicle``): a dark or sparse car returns only some of its
+    body (bumper, lights, a roof line) and falls into pieces further apart than scan lines. The
+    wider cluster is kept only while it is still one vehicle of that class (see the next three);
+    1 or less turns the second growth off."""
+    complete_max_radius: float = 1.2
+    """Largest radius (m) of the second growth: under the gap between two parked cars."""
+    complete_top_margin: float = 0.3
+    """Metres the wider cluster's top may rise above the piece's: a hedge or a tree behind the
+    car is taller than it, and is not added."""
+    complete_min_share: float = 0.5
+    """The wider cluster is kept only when it adds at least this share of the piece's points: a
+    missing part of the body, not a stray point or two that would only jolt the fit."""
     drop_structures: bool = True
     """Drop a straight vertical sheet (fence, wall, hedge) that stands behind the rest of the
     cluster, as seen from the sensor, and runs on past it: no face of the object (see
@@ -259,6 +277,10 @@ class OneClickParams:
                 raise InputError(f"{name} must be positive")
         if self.min_points < 1:
             raise InputError("min_points must be at least 1")
+        for name in ("ring_gap_factor", "complete_factor", "complete_max_radius", "complete_top_margin",
+                     "complete_min_share"):
+            if not getattr(self, name) >= 0:  # NaN fails too
+                raise InputError(f"{name} must be zero or more")
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -25,7 +25,7 @@ from sane.oneclick.context import FrameContext, RangeImage
 from sane.segmentation.base import SegmentationResult
 
 # bump when the saved layout or anything build_context computes changes: older files are then ignored
-CONTEXT_FORMAT = 1
+CONTEXT_FORMAT = 2
 
 
 def context_version() -> str:
@@ -49,7 +49,7 @@ def context_to_bytes(ctx: FrameContext) -> bytes:
         "z_scale": float(ctx.z_scale), "segmenter": ctx.segmenter, "seg_info": seg.info,
         "ground_cell": float(ctx.ground.cell), "ground_info": ctx.ground.info,
         "range": [float(ctx.range_image.az_res), float(ctx.range_image.el_res), float(ctx.range_image.el_min)],
-        "confidence_ones": bool(np.all(conf == 1.0)),
+        "confidence_ones": bool(np.all(conf == 1.0)), "ring_spacing": float(ctx.ring_spacing),
     }
     arrays = {
         "meta": np.frombuffer(json.dumps(meta, default=str).encode(), dtype=np.uint8),
@@ -126,6 +126,7 @@ def context_from_bytes(blob: bytes, points, segmentation: SegmentationResult | N
         grow_xyz=grow_xyz, z_scale=z_scale, tree=tree,
         range_image=RangeImage(az_res, el_res, el_min, a["range_nearest"]),
         bounds=a["bounds"], segmenter=meta["segmenter"], timings_ms={},
+        ring_spacing=float(meta.get("ring_spacing", 0.0)),
     )
     ctx.timings_ms["load"] = (time.perf_counter() - t0) * 1000.0
     return ctx
