@@ -76,6 +76,12 @@ class TrackingParams:
     moves only when the count improves (the tie-break picks among the best counts); sliding over
     a plateau of equal counts pulled small objects (pedestrians) off their centre."""
 
+    front_gap_tolerance: float = 0.5
+    """Metres a box may go on in front of its points toward the sensor (its *front gap*, see
+    ``search``) before that counts against it, after the count and before the edge distance: a
+    reference box is a little looser than the surface, a box pushed toward the sensor past the
+    visible face is not. Infinite turns the cue off (the paper's search)."""
+
     # --- backtracking (Algorithm 3) -----------------------------------------------------------
     backtrack_step: float = 0.05
     """The recorded search path is resampled at this spacing, so backing off is fine-grained."""

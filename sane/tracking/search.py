@@ -12,6 +12,14 @@ product (candidates_l, N) @ (N, candidates_w). The only Python loops run over re
 yaw offsets.
 
 The visited centres are returned as the search path, which backtracking walks back along.
+
+A box must not reach toward the sensor past the object's visible face: the beams that met the face
+passed through that space. Every candidate's *front gap* is how far, at the least, the box goes on
+in front of its points along their lines of sight (0 when the nearest face lies on the box's
+edge). Among the best counts, a front gap beyond ``front_gap_tolerance`` counts against a
+candidate, and the search moves on at an equal count when the excess shrinks: a car carried back
+from one box, whose prior puts it toward the sensor, has no points beyond its visible face that a
+count could pull it back with.
 """
 
 from __future__ import annotations
@@ -71,17 +79,32 @@ def _grid(padding: float, stride: float, max_steps: int) -> np.ndarray:
     return np.linspace(-padding, padding, 2 * n + 1)
 
 
-def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws):
+def _front_gap(qx, qy, hl, hw, c, s, pts, inside) -> np.ndarray:
+    """(T,) for each candidate row of ``inside`` (T, N): the smallest distance, over its points,
+    from a point to the box's outline along the line of sight toward the sensor (the origin);
+    the candidate's axes are given by the points' in-box coordinates ``qx``/``qy`` (T, N)."""
+    rng = np.maximum(np.hypot(pts[:, 0], pts[:, 1]), 1e-6)
+    ux, uy = -pts[:, 0] / rng, -pts[:, 1] / rng  # toward the sensor, in x, y
+    dl, dw = ux * c + uy * s, -ux * s + uy * c  # ... in the box's axes
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tl = np.where(np.abs(dl) > 1e-9, (np.sign(dl) * hl - qx) / dl, np.inf)
+        tw = np.where(np.abs(dw) > 1e-9, (np.sign(dw) * hw - qy) / dw, np.inf)
+    t = np.minimum(tl, tw)
+    return np.where(inside, t, np.inf).min(axis=1, initial=np.inf)
+
+
+def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws, gap_tol: float = np.inf):
     """Best candidate around ``box`` among offsets x offsets x yaws.
 
-    Returns (count, mean edge distance, new box) of the best candidate and the centre's own
-    (count, mean edge distance).
+    Returns (count, front-gap excess, mean edge distance, new box) of the best candidate and the
+    centre's own (count, front-gap excess, mean edge distance). The excess is 0 when
+    ``gap_tol`` is infinite.
     """
     hl, hw = box[3] / 2.0, box[4] / 2.0
     k = offsets.size
     centre_idx = k // 2
-    best = (-1, np.inf, box)
-    here = (0, np.inf)
+    best = (-1, np.inf, np.inf, box)
+    here = (0, np.inf, np.inf)
     for dyaw in yaws:
         yaw = box[6] + dyaw
         c, s = np.cos(yaw), np.sin(yaw)
@@ -101,22 +124,29 @@ def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws):
         n_in = inside.sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             dist = np.where(n_in > 0, (edge * inside).sum(axis=1) / np.maximum(n_in, 1), np.inf)
+        if np.isfinite(gap_tol) and ii.size:
+            gap = _front_gap(qx[None, :] - offsets[ii][:, None], qy[None, :] - offsets[jj][:, None],
+                             hl, hw, c, s, pts, inside)
+            excess = np.round(np.maximum(np.where(np.isfinite(gap), gap, 0.0) - gap_tol, 0.0), 2)
+        else:
+            excess = np.zeros(ii.size)
         if dyaw == 0.0:
-            here = (int(n_in[-1]), float(dist[-1]))
-            ii, jj, n_in, dist = ii[:-1], jj[:-1], n_in[:-1], dist[:-1]
+            here = (int(n_in[-1]), float(excess[-1]), float(dist[-1]))
+            ii, jj, n_in, dist, excess = ii[:-1], jj[:-1], n_in[:-1], dist[:-1], excess[:-1]
         if ii.size == 0:
             continue
-        # among the maximal counts, the smallest mean edge distance wins
+        # among the maximal counts, the smallest front-gap excess, then the smallest edge distance
         cand = np.flatnonzero(n_in == n_in.max())
+        cand = cand[excess[cand] == excess[cand].min()]
         pick = cand[np.argmin(dist[cand])]
-        cnt, dst = int(n_in[pick]), float(dist[pick])
-        if (cnt, -dst) > (best[0], -best[1]):
+        cnt, exc, dst = int(n_in[pick]), float(excess[pick]), float(dist[pick])
+        if (cnt, -exc, -dst) > (best[0], -best[1], -best[2]):
             u, v = offsets[ii[pick]], offsets[jj[pick]]
             nb = box.copy()
             nb[0] += u * c - v * s
             nb[1] += u * s + v * c
             nb[6] = wrap_yaw(yaw)
-            best = (cnt, dst, nb)
+            best = (cnt, exc, dst, nb)
     return best, here
 
 
@@ -157,18 +187,19 @@ def greedy_search(
 
     current = start
     path = [start.copy()]
-    count, dist = -1, np.inf
+    count, excess, dist = -1, np.inf, np.inf
+    gap_tol = params.front_gap_tolerance
     for _ in range(max(int(params.max_depth), 1)):
         if np.max(np.abs(current[:2] - crop_centre)) > margin:  # drifted off the crop: re-crop
             crop_centre = current[:2].copy()
             pts = grid.crop(current, reach + margin, floor, top)
-        (cnt, dst, nb), here = _evaluate(pts, current, offsets, yaws)
+        (cnt, exc, dst, nb), here = _evaluate(pts, current, offsets, yaws, gap_tol)
         if count < 0:
-            count, dist = here
-        better = cnt > count or (cnt == count and dst < dist - tol)
+            count, excess, dist = here
+        better = cnt > count or (cnt == count and (exc < excess or (exc == excess and dst < dist - tol)))
         if not better:
             break
-        count, dist, current = cnt, dst, nb
+        count, excess, dist, current = cnt, exc, dst, nb
         path.append(nb.copy())
     kept = dict(floor=floor, crop_points=pts, crop_centre=crop_centre, crop_half=reach + margin)
     if count < params.min_points:

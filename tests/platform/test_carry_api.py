@@ -144,12 +144,9 @@ def test_carry_to_the_end_forward_and_backward(scene):
     assert frames == list(range(3, 3 - body["tracks"][0]["carried"], -1))  # in carry order
     ious = [bev_iou(np.array(f["boxes"][0]["box"]), reference_box(scene, ref.track_id, f["frame"]).as_array())
             for f in body["frames"]]
-    if scene.layout == "synthetic" and min(ious) < 0.5:
-        # Known limit (issue 16's work list): the synthetic street's best-seen car drives behind the
-        # sensor at its speed, seen end-on, with a label as tight as its surface; carried back from one
-        # box, the world-static prior moves it towards the sensor and no count can pull it back (there
-        # are no points beyond the visible face). Real KITTI (CI) is held to the assertion below.
-        pytest.xfail(f"backward carry of an end-on car moving with the sensor drifts: IoU {min(ious):.2f}")
+    # on the synthetic street the best-seen car drives behind the sensor at its speed, seen end-on:
+    # carried back, the world-static prior puts it toward the sensor, and only the search's
+    # free-space cue (no box in front of the visible face) pulls it back
     assert min(ious) >= 0.5, ious
 
 
