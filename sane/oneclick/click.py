@@ -159,7 +159,7 @@ def _oversize(rect, cls: str) -> bool:
 
 
 def _merge_pieces(ctx: FrameContext, fg_pts: np.ndarray, fit, prm: OneClickParams,
-                  cut: np.ndarray | None = None):
+                  cut: np.ndarray | None = None, sheet=None):
     """The cluster plus the foreground lying where the fitted object may hide (``fit.reach``):
     the pieces of a sparse, far or dark object that the growing radius did not bridge. None when
     there is nothing to add."""
@@ -182,6 +182,9 @@ def _merge_pieces(ctx: FrameContext, fg_pts: np.ndarray, fit, prm: OneClickParam
     if voxels.size == 0:
         return None
     extra = ctx.voxel_points(voxels)
+    if sheet is not None:  # the structure dropped from the cluster is no piece of the object
+        nrm, c, tol = sheet
+        extra = extra[np.abs(ctx.fg_xyz[extra, :2] @ nrm - c) > tol]
     merged = np.union1d(fg_pts, extra)
     # a stray point or two is no piece: it would only jolt the fit of a sparse cluster
     return merged if merged.size - fg_pts.size >= max(MERGE_MIN_POINTS, 0.1 * fg_pts.size) else None
@@ -378,8 +381,9 @@ def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = 
     if fg_pts.size < prm.min_points:
         return _fail(f"{NO_OBJECT}: only {fg_pts.size} points near the click "
                      f"(at least {prm.min_points} needed)", t0, **diag)
+    sheet = None  # (n, c, tol) of a structure dropped from the cluster
     if prm.drop_structures and prm.mode == "grow":
-        kept = drop_far_sheet(ctx, fg_pts)
+        kept, sheet = drop_far_sheet(ctx, fg_pts, prm.sheet_rough_tol, prm.sheet_tall_above)
         diag["structure_points"] = int(fg_pts.size - kept.size)
         fg_pts = kept
     if prm.drop_poles and prm.mode == "grow" and known not in VEHICLE_CLASSES:
@@ -401,9 +405,9 @@ def one_click(context: FrameContext, click_xyz, params: OneClickParams | None = 
     fit = fit_cluster(xyz, ground, prm, class_name=cls, visibility=ctx.range_image)
     # pieces are what a sparse object falls into; the people a split parted are no such pieces
     if prm.merge_pieces and prm.mode == "grow" and fit.reach is not None and not diag.get("people_split"):
-        merged = _merge_pieces(ctx, fg_pts, fit, prm, cut)
+        merged = _merge_pieces(ctx, fg_pts, fit, prm, cut, sheet if prm.sheet_not_piece else None)
         if merged is not None and prm.drop_structures:
-            merged = drop_far_sheet(ctx, merged)
+            merged, _ = drop_far_sheet(ctx, merged, prm.sheet_rough_tol, prm.sheet_tall_above)
             merged = None if merged.size <= fg_pts.size else merged
         if merged is not None:
             refit = fit_cluster(ctx.fg_xyz[merged], ground, prm, class_name=cls,

@@ -93,6 +93,19 @@ class OneClickParams:
     """Drop a straight vertical sheet (fence, wall, hedge) that stands behind the rest of the
     cluster, as seen from the sensor, and runs on past it: no face of the object (see
     ``structure``)."""
+    sheet_rough_tol: float = 0.25
+    """When no flat sheet is found, one is sought again with this looser tolerance (m) from its
+    line: a hedge's scanned surface is leaves at different depths, 0.4-0.5 m thick, not a wall's
+    plane. 0 (or at most the flat tolerance, 0.12 m) turns the second search off."""
+    sheet_tall_above: float = 0.8
+    """A sheet behind the rest whose top stands this far (m) above the rest's top is dropped even
+    where the frame's foreground does not carry it on past the cluster: no vehicle face stands
+    behind the rest of the same vehicle and a metre above it (a solid body hides its own far
+    side), so it is a hedge or a wall the car was parked beside. 0 turns it off."""
+    sheet_not_piece: bool = True
+    """The pieces added where the fitted object may hide (``merge_pieces``) leave out what lies
+    on the line of a sheet dropped from the cluster: the rest of the hedge or wall beside the
+    car, which the reach region crosses, is no part of it."""
     ground_disc: float = 3.0
     """Metres around a cluster's footprint where the ground map's low envelope is taken; the map
     under the object is capped a little above it (see ``localground``: a far vehicle's underside
@@ -278,7 +291,7 @@ class OneClickParams:
         if self.min_points < 1:
             raise InputError("min_points must be at least 1")
         for name in ("ring_gap_factor", "complete_factor", "complete_max_radius", "complete_top_margin",
-                     "complete_min_share"):
+                     "complete_min_share", "sheet_rough_tol", "sheet_tall_above"):
             if not getattr(self, name) >= 0:  # NaN fails too
                 raise InputError(f"{name} must be zero or more")
 

@@ -32,9 +32,10 @@ def _spread(n: int, k: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, min(n, k)).astype(np.int64))
 
 
-def far_sheet(xyz: np.ndarray, hag: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+def far_sheet(xyz: np.ndarray, hag: np.ndarray, tol: float = SHEET_TOL) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(sheet mask over ``xyz``, line normal n pointing to the sensor, offset c with n.x = c)
-    of the best-supported vertical sheet behind the rest of the points, or None."""
+    of the best-supported vertical sheet behind the rest of the points, or None. ``tol``: metres
+    from the line a sheet point may lie (a wall is flat, a hedge's leaves are not)."""
     n = xyz.shape[0]
     if n < SHEET_MIN_POINTS + REST_MIN_POINTS:
         return None
@@ -56,8 +57,8 @@ def far_sheet(xyz: np.ndarray, hag: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     normal[flip] *= -1.0
     c[flip] *= -1.0
     off = sc @ normal.T - c  # (S, H): > 0 on the sensor's side
-    on = np.abs(off) <= SHEET_TOL
-    behind = (off < -SHEET_TOL).sum(axis=0)
+    on = np.abs(off) <= tol
+    behind = (off < -tol).sum(axis=0)
     rest = (~on).sum(axis=0)
     valid = (behind <= SHEET_BEHIND_SHARE * np.maximum(rest, 1)) & (rest >= 0.3 * sc.shape[0])
     support = np.where(valid, on.sum(axis=0), -1)
@@ -66,11 +67,11 @@ def far_sheet(xyz: np.ndarray, hag: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         return None
     nrm, off_c = normal[best], float(c[best])
     full = xy @ nrm - off_c
-    mask = np.abs(full) <= SHEET_TOL
+    mask = np.abs(full) <= tol
     rest_off = full[~mask]
     if (mask.sum() < SHEET_MIN_POINTS or (~mask).sum() < REST_MIN_POINTS
-            or (rest_off < -SHEET_TOL).mean() > SHEET_BEHIND_SHARE
-            or np.percentile(rest_off, 5) < SHEET_GAP + SHEET_TOL):
+            or (rest_off < -tol).mean() > SHEET_BEHIND_SHARE
+            or np.percentile(rest_off, 5) < SHEET_GAP + tol):
         return None
     along = xy[mask] @ np.array([-nrm[1], nrm[0]])
     if np.ptp(along) < SHEET_MIN_LENGTH or np.ptp(hag[mask]) < SHEET_MIN_HEIGHT_SPAN:
@@ -97,16 +98,25 @@ def _continues(ctx: FrameContext, xy_sheet: np.ndarray, nrm: np.ndarray, c: floa
     return False
 
 
-def drop_far_sheet(ctx: FrameContext, fg_pts: np.ndarray) -> np.ndarray:
-    """``fg_pts`` (indices into ``ctx.fg_xyz``) without a structure standing behind the object."""
+def drop_far_sheet(ctx: FrameContext, fg_pts: np.ndarray, rough_tol: float = 0.0,
+                   tall_above: float = 0.0) -> tuple[np.ndarray, tuple | None]:
+    """(``fg_pts`` (indices into ``ctx.fg_xyz``) without a structure standing behind the object,
+    the dropped sheet's line (n, c, tol): n.x = c on it, or None when nothing was dropped).
+
+    ``rough_tol`` (``OneClickParams.sheet_rough_tol``): a second, looser sheet tolerance (m) for a
+    hedge, tried when no flat sheet is found; ``tall_above`` (``OneClickParams.sheet_tall_above``):
+    a sheet whose top stands this far (m) above the top of the rest is dropped even where the
+    frame does not carry it on (0: never)."""
     if ctx.tree is None or fg_pts.size < SHEET_MIN_POINTS + REST_MIN_POINTS:
-        return fg_pts
+        return fg_pts, None
     xyz = ctx.fg_xyz[fg_pts]
     hag = ctx.ground.height_above(xyz)
-    found = far_sheet(xyz, hag)
-    if found is None:
-        return fg_pts
-    mask, nrm, c = found
-    if not _continues(ctx, xyz[mask, :2], nrm, c, float(xyz[mask, 2].mean())):
-        return fg_pts
-    return fg_pts[~mask]
+    for tol in (SHEET_TOL, rough_tol) if rough_tol > SHEET_TOL else (SHEET_TOL,):
+        found = far_sheet(xyz, hag, tol)
+        if found is None:
+            continue
+        mask, nrm, c = found
+        tall = tall_above > 0 and hag[mask].max() >= hag[~mask].max() + tall_above
+        if tall or _continues(ctx, xyz[mask, :2], nrm, c, float(xyz[mask, 2].mean())):
+            return fg_pts[~mask], (nrm, c, tol)
+    return fg_pts, None

@@ -388,4 +388,4 @@ def test_a_cars_own_faces_are_never_a_far_sheet(lone_car_context, lone_car):
     inside = np.flatnonzero(np.all(np.abs(ctx.fg_xyz[:, :2] - ref[:2]) <= 2.5, axis=1))
     xyz = ctx.fg_xyz[inside]
     assert far_sheet(xyz, ctx.ground.height_above(xyz)) is None
-    assert np.array_equal(drop_far_sheet(ctx, inside), inside)
+    assert np.array_equal(drop_far_sheet(ctx, inside)[0], inside)
