@@ -8,11 +8,13 @@ boxes never move and still block the others.
 
 Beyond one step: ``carry_to_end`` (frame by frame, forward or backward, until each track stops,
 with the reason), ``interpolate_boxes`` (fill the frames between two keyframes), and one size per
-track (``track_size``, ``apply_track_size``).
+track (``track_size``, ``apply_track_size``); a new box of a track takes its front from the track's
+other boxes (``track_front``).
 """
 
 from sane.tracking.backtrack import backtrack, resample_path
 from sane.tracking.carry import STOP_REASONS, CarryResult, carry_to_end
+from sane.tracking.front import track_front
 from sane.tracking.guided import METHODS, StepInfo, guide_boxes, motion_only, track_next_frame
 from sane.tracking.heading import fit_heading, travel_heading
 from sane.tracking.history import Observation
@@ -46,6 +48,7 @@ __all__ = [
     "predict_boxes",
     "predict_tracks",
     "resample_path",
+    "track_front",
     "track_next_frame",
     "track_size",
     "travel_heading",

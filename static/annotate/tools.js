@@ -71,7 +71,7 @@ export class BoxTools {
     if (uid) app.action("click", uid, data);
     if (uid && free) {
       app.joinTrack = null;
-      toast(`Joined track #${join.track_id}${res.track_size ? ` with its size ${res.track_size.map((v) => v.toFixed(2)).join(" × ")} m` : ""}.`);
+      toast(`Joined track #${join.track_id}${res.track_size ? ` with its size ${res.track_size.map((v) => v.toFixed(2)).join(" × ")} m` : ""}${res.track_front === "turned" ? ", turned to face the way the track faces" : ""}.`);
     }
     return uid;
   }

@@ -191,13 +191,43 @@ def test_one_click_in_a_sequence_takes_the_track_size(scene):
     assert joined["ok"] and joined["track_size"] == pytest.approx([4.4, 1.9, 1.6])
     got, own = np.array(joined["box"]), np.array(plain["box"])
     np.testing.assert_allclose(got[3:6], [4.4, 1.9, 1.6], atol=1e-9)
-    np.testing.assert_allclose(got[[0, 1, 6]], own[[0, 1, 6]], atol=1e-9)  # where one-click put it
+    np.testing.assert_allclose(got[:2], own[:2], atol=1e-9)  # where one-click put it
+    # ... facing the way the track's box faces (turned by 180 degrees when one-click's did not)
+    turn = {"kept": 0.0, "turned": np.pi}[joined["track_front"]]
+    assert np.cos(got[6] - own[6] - turn) == pytest.approx(1.0)
     assert got[2] - got[5] / 2 == pytest.approx(own[2] - own[5] / 2, abs=1e-9)  # on the same ground
     # a track with no box elsewhere: one-click's own size
     alone = c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": 99}, format="json").json()
-    assert alone["track_size"] is None and np.allclose(alone["box"], plain["box"])
+    assert alone["track_size"] is None and alone["track_front"] is None and np.allclose(alone["box"], plain["box"])
     error_body(c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": "x"}, format="json"))
     error_body(c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": -3}, format="json"))
+
+
+def test_one_click_in_a_sequence_faces_the_way_the_track_faces(scene):
+    a = make_assignment(scene)
+    c = worker_client(a)
+    frame, ref = first_car(scene, 0)
+    click = simulated_click(frame, ref)
+    plain = c.post(api(a, "frames/0/oneclick/"), {"click": click}, format="json").json()
+    assert plain["ok"]
+    own = np.array(plain["box"])
+    f0, f1 = (scene.frames.get(index=i) for i in (0, 1))
+    p0 = f0.pose_array() if f0.pose_array() is not None else np.eye(4)
+    p1 = f1.pose_array() if f1.pose_array() is not None else np.eye(4)
+    # the annotator's box of the track on frame 1 faces, in the world, with one-click's box (track 5)
+    # and against it (track 6): the new box keeps its front for the one, is turned for the other
+    along = np.array(reference_box(scene, ref.track_id, 1).as_array())
+    world = own[6] + np.arctan2(p0[1, 0], p0[0, 0])
+    along[6] = world - np.arctan2(p1[1, 0], p1[0, 0])
+    against = along.copy()
+    against[6] += np.pi
+    assert new_box(c, a, frame=1, box=along.tolist(), track_id=5).status_code == 201
+    assert new_box(c, a, frame=1, box=against.tolist(), track_id=6).status_code == 201
+    kept = c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": 5}, format="json").json()
+    turned = c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": 6}, format="json").json()
+    assert kept["track_front"] == "kept" and np.cos(kept["box"][6] - own[6]) == pytest.approx(1.0)
+    assert turned["track_front"] == "turned" and np.cos(turned["box"][6] - own[6]) == pytest.approx(-1.0)
+    np.testing.assert_allclose(turned["box"][:2], own[:2], atol=1e-9)
 
 
 def test_schema_documents_the_new_endpoints(admin_client):

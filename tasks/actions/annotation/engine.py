@@ -14,7 +14,15 @@ from django.conf import settings
 
 from sane.errors import InputError
 from sane.oneclick import OneClickParams, estimate_height, fit_box_to_points, one_click
-from sane.tracking import Observation, TrackingParams, apply_track_size, motion_only, track_next_frame, track_size
+from sane.tracking import (
+    Observation,
+    TrackingParams,
+    apply_track_size,
+    motion_only,
+    track_front,
+    track_next_frame,
+    track_size,
+)
 from tasks.actions.annotation.assignment import frame_in_range, require_feature, require_tracker
 from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_id
 from tasks.actions.annotation.contexts import _is_cached, frame_context
@@ -31,21 +39,23 @@ def oneclick_params(assignment: Assignment, overrides: dict | None = None):
     return OneClickParams.from_dict(data)
 
 
-def track_size_for_oneclick(assignment: Assignment, track_id: int, frame_index: int) -> np.ndarray | None:
-    """The size of track ``track_id`` from its stored boxes on the other frames, ranked by range (the
-    nearest views: a one-click must stay fast, so no points are read), or None when it has none."""
-    rows = Box.objects.filter(assignment=assignment, deleted=False, track_id=track_id) \
-        .exclude(frame__index=frame_index)
-    arr = np.array([r.as_array() for r in rows]).reshape(-1, 7)
-    return None if arr.shape[0] == 0 else track_size(arr)
+def track_boxes_elsewhere(assignment: Assignment, track_id: int, frame_index: int):
+    """((T, 7) boxes, their T frames' poses (None where a frame has none)) of track ``track_id`` on
+    the assignment's other frames: what a one-click in a sequence learns from (no points are read,
+    so it stays fast)."""
+    rows = list(Box.objects.filter(assignment=assignment, deleted=False, track_id=track_id)
+                .exclude(frame__index=frame_index).select_related("frame"))
+    return np.array([r.as_array() for r in rows]).reshape(-1, 7), [r.frame.pose_array() for r in rows]
 
 
 def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dict | None = None,
                  track_id=None) -> dict:
     """The engine's one-click on a stored frame: {ok, reason, box, class_name, point_count, ms,
-    track_size}. ``track_id``: the object already has this track (in a sequence): the box gets the
-    track's size (``track_size_for_oneclick``, its bottom kept); ``track_size`` answers it, or None
-    (no track named, or the track has no other box: one-click's own size)."""
+    track_size, track_front}. ``track_id``: the object already has this track (in a sequence): the
+    box gets the track's size (its bottom kept) and the track's front (``sane.tracking.track_front``:
+    turned by pi when it ran against the track's other boxes, in the world frame); ``track_size``
+    answers the size and ``track_front`` "turned" or "kept", both None when no track is named or the
+    track has no other box (one-click's own box)."""
     require_feature(assignment, "oneclick")
     frame = frame_in_range(assignment, frame_index)
     return oneclick_answer(assignment, frame, lambda ctx, prm: one_click(ctx, click, prm), overrides, track_id)
@@ -67,11 +77,17 @@ def oneclick_answer(assignment: Assignment, frame: Frame, run, overrides: dict |
     out["point_count"] = int(result.indices.size)
     out["context_cached"] = not cold
     out["track_size"] = None
+    out["track_front"] = None
     if track_id is not None and result.ok and out.get("box") is not None:
-        size = track_size_for_oneclick(assignment, track_id, frame.index)
-        if size is not None:
-            out["box"] = [float(v) for v in clean_geometry(apply_track_size(np.asarray(out["box"])[None], size)[0])]
+        boxes, poses = track_boxes_elsewhere(assignment, track_id, frame.index)
+        if boxes.shape[0]:
+            size = track_size(boxes)
+            box = apply_track_size(np.asarray(out["box"])[None], size)[0]
+            # the track's own boxes say which end is the front (a single frame often cannot)
+            box, turned = track_front(box, boxes, poses, frame.pose_array())
+            out["box"] = [float(v) for v in clean_geometry(box)]
             out["track_size"] = [float(v) for v in size]
+            out["track_front"] = "turned" if turned else "kept"
     out["ms"] = round((time.perf_counter() - started) * 1000.0, 2)
     if out["class_name"] is not None and out["class_name"] not in (assignment.task.scene.project.ontology or []):
         out["class_name"] = None

@@ -14,7 +14,8 @@ class OneClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
                                   help_text="the clicked point [x, y, z]")
     params = BoundedDictField(required=False, help_text="OneClickParams overrides (unknown names refused)")
     track_id = StrictIntegerField(required=False, allow_null=True,
-                                  help_text="the object's track, when it has one: the box gets the track's size")
+                                  help_text="the object's track, when it has one: the box gets the track's "
+                                            "size and front")
 
 
 class OneClickResponseSerializer(serializers.Serializer):
@@ -28,6 +29,10 @@ class OneClickResponseSerializer(serializers.Serializer):
     diagnostics = serializers.DictField()
     track_size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3, allow_null=True,
                                        help_text="[l, w, h] of the named track given to the box, or null")
+    track_front = serializers.ChoiceField(choices=["turned", "kept"], allow_null=True,
+                                          help_text="whether the box was turned by 180 degrees to face the way "
+                                                    "the named track's other boxes face (in the world frame), "
+                                                    "or null when no track with other boxes is named")
 
 
 class BoxGeometryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
