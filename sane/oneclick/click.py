@@ -285,15 +285,15 @@ def _grow(ctx: FrameContext, click: np.ndarray, prm: OneClickParams, diag: dict,
         diag["people_split"] = bool(cluster.size < group.size)
     diag["_cut"] = np.setdiff1d(whole, cluster)
     if rounds == 0 and not diag.get("people_split") and prm.complete_factor > 1.0:
-        cluster = _complete_vehicle(ctx, cluster, click, prm, body, r, known, diag)
+        cluster = _complete_vehicle(ctx, cluster, (rect, top, cls), click, prm, body, r, diag)
     return cluster
 
 
-def _complete_vehicle(ctx, cluster, click, prm, body, r, known, diag):
+def _complete_vehicle(ctx, cluster, shape, click, prm, body, r, diag):
     """A fragment of a vehicle (shorter than the class's smallest member) grown again at a wider
-    radius; the wider cluster is kept when it is still one vehicle of that class's size."""
-    rect, top, cls = _shape(ctx, cluster, prm)
-    cls = known or cls
+    radius; the wider cluster is kept when it is still one vehicle of that class's size. ``shape``:
+    the cluster's (rect, top, class) as ``_grow`` last measured it (the user's class, if known)."""
+    rect, top, cls = shape
     if cls not in SIZE_PRIORS or cls not in VEHICLE_CLASSES:
         return cluster
     prior = SIZE_PRIORS[cls]

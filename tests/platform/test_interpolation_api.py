@@ -176,12 +176,18 @@ def test_track_size_bad_input_caps_and_configurations(scene, settings):
                                                format="json"), 403)
 
 
-def test_one_click_in_a_sequence_takes_the_track_size(scene):
+def _plain_oneclick(scene):
+    """(assignment, client, the first car's reference, its click, one-click's answer on frame 0
+    with no track named)."""
     a = make_assignment(scene)
     c = worker_client(a)
     frame, ref = first_car(scene, 0)
     click = simulated_click(frame, ref)
-    plain = c.post(api(a, "frames/0/oneclick/"), {"click": click}, format="json").json()
+    return a, c, ref, click, c.post(api(a, "frames/0/oneclick/"), {"click": click}, format="json").json()
+
+
+def test_one_click_in_a_sequence_takes_the_track_size(scene):
+    a, c, ref, click, plain = _plain_oneclick(scene)
     assert plain["ok"] and plain["track_size"] is None
     # the track has a box on frame 1 with a size of its own
     sized = np.array(reference_box(scene, ref.track_id, 1).as_array())
@@ -204,11 +210,7 @@ def test_one_click_in_a_sequence_takes_the_track_size(scene):
 
 
 def test_one_click_in_a_sequence_faces_the_way_the_track_faces(scene):
-    a = make_assignment(scene)
-    c = worker_client(a)
-    frame, ref = first_car(scene, 0)
-    click = simulated_click(frame, ref)
-    plain = c.post(api(a, "frames/0/oneclick/"), {"click": click}, format="json").json()
+    a, c, ref, click, plain = _plain_oneclick(scene)
     assert plain["ok"]
     own = np.array(plain["box"])
     f0, f1 = (scene.frames.get(index=i) for i in (0, 1))
