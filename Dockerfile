@@ -8,8 +8,10 @@ COPY package.json package-lock.json ./
 RUN npm ci --no-audit --no-fund
 COPY . .
 # Point PIP_EXTRA_INDEX_URL at PyTorch's CPU wheel index to avoid the much larger CUDA build.
+# constraints.txt holds the exact versions CI ran (`make lock` refreshes it).
 ARG PIP_EXTRA_INDEX_URL=
-RUN pip install --no-cache-dir -e .
+RUN pip install --no-cache-dir -c constraints.txt --upgrade pip \
+ && pip install --no-cache-dir -c constraints.txt -e .
 RUN SANE_PROFILE=development python manage.py collectstatic --noinput
 EXPOSE 8000
 CMD ["gunicorn", "sane_platform.wsgi:application", "--bind", "0.0.0.0:8000", "--workers", "3"]

@@ -6,15 +6,31 @@ PY     := $(VENV)/bin/python
 HOST   ?= 127.0.0.1
 PORT   ?= 8000
 PYTEST_ARGS ?=
+# The exact versions CI ran (pip constraints): every install takes them; `make lock` refreshes the file.
+LOCK   := constraints.txt
 
-.PHONY: setup demo test check bench clean screenshots load-bench recovery-bench capacity-bench
+.PHONY: setup demo test check bench clean lock screenshots load-bench recovery-bench capacity-bench
 
-$(VENV)/.installed: pyproject.toml
-	@echo "==> Python environment ($(VENV)): installing the packages (the first time takes a few minutes)"
+$(VENV)/.installed: pyproject.toml $(LOCK)
+	@echo "==> Python environment ($(VENV)): installing the locked packages ($(LOCK); the first time takes a few minutes)"
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --progress-bar on -e '.[dev]'
+	$(PY) -m pip install --quiet -c $(LOCK) --upgrade pip
+	$(PY) -m pip install --progress-bar on -c $(LOCK) -e '.[dev]'
 	touch $@
+
+# Refresh the lock: the newest versions pyproject.toml allows, resolved in a throw-away environment and
+# written to $(LOCK) (local version labels such as torch's +cpu dropped, so the file serves any index).
+# Review the diff, run `make test`, commit both.
+lock:
+	@tmp=$$(mktemp -d) && trap 'rm -rf "$$tmp"' EXIT && \
+	$(PYTHON) -m venv "$$tmp/venv" && \
+	"$$tmp/venv/bin/python" -m pip install --quiet --upgrade pip && \
+	"$$tmp/venv/bin/python" -m pip install --quiet -e '.[dev]' && \
+	{ printf '# The exact versions CI ran (pip constraints file). Every install uses it:\n'; \
+	  printf '#   pip install -c $(LOCK) -e ".[dev]"   (make setup, .ci/run and the Dockerfile do)\n'; \
+	  printf '# Refresh with `make lock` (newest versions pyproject.toml allows), then `make test`.\n'; \
+	  "$$tmp/venv/bin/python" -m pip freeze --all --exclude-editable | sed -E 's/\+[A-Za-z0-9.]+$$//'; } > $(LOCK).new && \
+	mv $(LOCK).new $(LOCK) && echo "wrote $(LOCK): $$(grep -vc '^#' $(LOCK)) packages"
 
 node_modules/.installed: package.json package-lock.json
 	@echo "==> JavaScript packages (node_modules): npm ci"

@@ -16,3 +16,13 @@ if not os.environ.get("SANE_VAR_DIR"):
     _var = tempfile.mkdtemp(prefix="sane-test-var-")
     os.environ["SANE_VAR_DIR"] = _var
     atexit.register(shutil.rmtree, _var, ignore_errors=True)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """``SANE_TEST_ORDER=reverse`` runs the suite backwards (CI's newcomer run does): a test that
+    only passes after another one has run fails in one of the two orders."""
+    order = os.environ.get("SANE_TEST_ORDER", "").strip().lower()
+    if order not in ("", "forward", "reverse"):
+        raise ValueError(f"SANE_TEST_ORDER must be forward or reverse, not {order!r}")
+    if order == "reverse":
+        items.reverse()

@@ -2,7 +2,9 @@
 
 A tiny network (``TINY``) trained 40 steps on the three accepted frames of a synthetic project ranks
 the held-back gold frame's proposals better than their geometric confidence does, by more than the
-spread of its two seeds: it is promoted. One step of training is no better than geometric: it is not."""
+spread of its two seeds: it is promoted. A candidate that scores worse than what the project uses is
+never promoted, whatever its weights happen to be: that test makes its held-back scores worse by
+construction, so its outcome does not hang on how lucky one step of training was."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import pytest
 from django.core.files.storage import default_storage
 from django.core.management import call_command
 
+from sane.segmentation import promotion
 from sane.segmentation.modelfile import file_version
 from tasks.actions.training import files, registry, runs
 from tasks.models import SegmenterModel, TrainingRun
@@ -78,9 +81,25 @@ def test_a_segmenter_trained_on_accepted_labels_is_promoted(media_dir, django_ca
     assert again["judged"] == judged and SegmenterModel.objects.count() == 2
 
 
-def test_a_forced_loser_is_not_promoted(media_dir, capsys):
-    """One step of training (through the command): no better than geometric, so nothing switches."""
-    project = make_reviewed_project("loser")
+def _worse_than_geometric(score_model, by: float = 0.2):
+    """``score_model`` whose candidate ("learned", "hybrid") scores fall ``by`` below the geometric
+    segmenter's on every key: a loser by construction."""
+    def scored(frames, model_path, **kw):
+        out = score_model(frames, model_path, **kw)
+        geo = out["geometric"]
+        for name in ("learned", "hybrid"):
+            out[name] = {**out[name], **{k: max(0.0, float(geo[k]) - by) for k in promotion.KEYS}}
+        return out
+    return scored
+
+
+def test_a_forced_loser_is_not_promoted(media_dir, capsys, monkeypatch, one_torch_thread):
+    """A trained candidate (one step, through the command) that scores below geometric on the held-back
+    frame: nothing switches, and the run says why."""
+    from tasks.actions.training import judging
+
+    monkeypatch.setattr(judging, "score_model", _worse_than_geometric(judging.score_model))
+    project = make_reviewed_project("loser", gold=0)
     capsys.readouterr()  # the import's own lines
     settings = {k: v for k, v in TINY.items() if k not in ("steps", "seeds", "synthetic")}
     call_command("train_segmenter", "--project", "loser", "--steps", "1", "--seeds", "0", "--synthetic", "1",
@@ -91,5 +110,6 @@ def test_a_forced_loser_is_not_promoted(media_dir, capsys):
     assert registry.active_model(project) is None
     [model] = SegmenterModel.objects.filter(project=project)
     assert model.status == SegmenterModel.Status.REJECTED and not model.active
-    assert model.settings["steps"] == 1 and model.scores["deployed"]["proposal_ap"] <= (
-        result["judged"]["current"]["scores"]["proposal_ap"] + model.scores["spread"]["proposal_ap"])
+    current = result["judged"]["current"]["scores"]
+    assert model.settings["steps"] == 1 and model.scores["deployed"]["proposal_ap"] < current["proposal_ap"]
+    assert model.scores["deployed"]["oneclick_recall_50"] <= current["oneclick_recall_50"]
