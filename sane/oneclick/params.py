@@ -39,7 +39,7 @@ class OneClickParams:
     seed_radius: float = 1.0
     """Foreground points within this distance (m) of the click seed the growing."""
     seed_decay: float = 0.5
-    """Seed groups are ranked by size * exp(-distance / seed_decay): a lone point seen through a
+    """Seed groups are ranked by size * exp(-distance / seed_decay) (m): a lone point seen through a
     window loses to the car body 0.6 m away, a person next to the clicked one loses to it."""
     grow_z_scale: float = 1.0
     """Heights are multiplied by this in the growing space (a frame-context setting): below 1 it

@@ -22,7 +22,7 @@ class TrackingParams:
 
     # --- motion model (a constant-velocity Kalman filter per track) ---------------------------
     dt: float = 0.1
-    """Frame period used when observations carry no timestamps (KITTI: 10 Hz)."""
+    """Frame period (s) used when observations carry no timestamps (KITTI: 10 Hz)."""
     yaw_rate: bool = True
     """Also estimate a yaw rate, so turning vehicles keep turning (KITTI: chained iou_5 0.83 ->
     0.87). Its process noise ``yaw_accel_std`` keeps the jitter of annotated yaws from being
@@ -30,6 +30,7 @@ class TrackingParams:
     init_velocity_std: float = 10.0
     """Prior std of the velocity of a track seen once (m/s): large, the first box says nothing."""
     init_yaw_rate_std: float = 1.0
+    """Prior std of the yaw rate of a track seen once (rad/s)."""
     accel_std: float = 2.0
     """White-noise acceleration (m/s^2) of the process model: how fast speed may change."""
     yaw_accel_std: float = 1.0
@@ -37,9 +38,12 @@ class TrackingParams:
     size_std: float = 0.01
     """Process noise of the size (m/sqrt(s)): sizes of one object barely change."""
     meas_pos_std: float = 0.05
+    """Measurement noise of an annotated box's position (m): small, annotated boxes are the truth
+    we follow."""
     meas_yaw_std: float = 0.05
+    """Measurement noise of an annotated box's yaw (rad)."""
     meas_size_std: float = 0.02
-    """Measurement noise of an annotated box: small, annotated boxes are the truth we follow."""
+    """Measurement noise of an annotated box's size (m)."""
     proposal_std: float = 0.2
     """Position std to give a tracker proposal fed back as history without confirmation (m):
     such boxes are weaker evidence than annotated ones, so the filter stays open to the points."""
@@ -48,25 +52,27 @@ class TrackingParams:
 
     # --- greedy search (Algorithm 2) ----------------------------------------------------------
     padding: float = 1.0
-    """Half-width of the candidate grid around the prediction (the paper's s_p)."""
+    """Half-width (m) of the candidate grid around the prediction (the paper's s_p)."""
     adaptive_padding: bool = True
     """Shrink the padding to ``padding_sigmas`` x the predicted position std of the filter (never
     below ``min_padding``): a track with a known velocity needs a smaller search window."""
     padding_sigmas: float = 3.0
+    """Position stds the adaptive padding spans."""
     min_padding: float = 0.3
+    """Smallest adaptive padding (m)."""
     stride: float = 0.1
-    """Distance between neighbouring candidates (the grid has 2*round(padding/stride)+1 per axis,
+    """Distance (m) between neighbouring candidates (the grid has 2*round(padding/stride)+1 per axis,
     the paper's s_num = 2*padding/stride)."""
     max_steps_per_axis: int = 10
     """Caps the grid at (2*max_steps+1)^2 candidates: large paddings get a coarser stride."""
     yaw_offsets: tuple[float, ...] = ()
-    """Extra yaw offsets tried at every grid position besides 0 (e.g. (-0.05, 0.05))."""
+    """Extra yaw offsets (rad) tried at every grid position besides 0 (e.g. (-0.05, 0.05))."""
     max_depth: int = 8
     """Recursion limit of the search (each level recentres the grid on the best candidate)."""
     min_points: int = 5
     """Fewer points than this in the best candidate: keep the motion prediction."""
     ground_margin: float = 0.25
-    """Points lower than the box bottom + this margin are treated as ground and ignored."""
+    """Points lower than the box bottom + this margin (m) are treated as ground and ignored."""
     local_ground: bool = True
     """Estimate the ground height under each box from the crop (a low percentile of z near the
     box) and use ``max(box bottom, local ground) + ground_margin`` as the floor."""
@@ -84,15 +90,18 @@ class TrackingParams:
 
     # --- backtracking (Algorithm 3) -----------------------------------------------------------
     backtrack_step: float = 0.05
-    """The recorded search path is resampled at this spacing, so backing off is fine-grained."""
+    """The recorded search path is resampled at this spacing (m), so backing off is fine-grained."""
     overlap_area: float = 1e-3
     """Two boxes overlap when their rotated BEV intersection exceeds this area (m^2)."""
 
     # --- refinement (Algorithm 2 again, much smaller padding) ---------------------------------
     refine: bool = True
+    """Run the refinement pass after the search and backtracking."""
     refine_padding: float = 0.2
+    """Half-width (m) of the refinement's candidate grid."""
     refine_stride: float = 0.025
-    """Fine enough to put a face on its points; 17 x 17 candidates."""
+    """Distance (m) between the refinement's candidates: fine enough to put a face on its points;
+    17 x 17 candidates."""
 
     # --- blend with the prediction --------------------------------------------------------
     search_std: float = 0.08
@@ -100,7 +109,7 @@ class TrackingParams:
     final centre is the Kalman blend of prediction and search (0 disables the blend)."""
 
     interpolation_search_std: float = 0.15
-    """``search_std`` for boxes filled between two keyframes (``sane.tracking.interpolate``): that
+    """``search_std`` (m) for boxes filled between two keyframes (``sane.tracking.interpolate``): that
     path is pinned at both ends by confirmed boxes, so it is trusted more than a one-sided
     prediction (KITTI tracking, keyframes every 2 / 5 / 10 frames: 0.08 gave filled mean IoU
     0.953 / 0.939 / 0.922, 0.15 gives 0.962 / 0.950 / 0.929)."""
@@ -113,11 +122,15 @@ class TrackingParams:
     """Half-width of the yaw window around the prediction (rad): how far a rigid object may turn
     between two frames beyond what the motion model expects."""
     heading_step: float = 0.01
+    """Step (rad) of the yaw candidates in that window."""
     heading_margin: float = 0.3
     """The points fitted: inside the searched box enlarged by this (m) in length and width."""
     heading_min_points: int = 40
+    """Fewer points than this in the fitted region: no re-fit, the predicted yaw is kept."""
     heading_max_points: int = 1500
+    """The fit scores at most this many of them (thinned evenly)."""
     heading_min_elongation: float = 1.6
+    """Length over width a box needs for a re-fit (see the next)."""
     heading_min_length: float = 2.5
     """Only boxes at least this long (m) and this much longer than wide have faces that tell a
     heading: vehicles. A pedestrian has no faces, and a rider on a bike is no rectangle (the fit
@@ -135,8 +148,9 @@ class TrackingParams:
     heading_chord_frames: int = 5
     """The direction of travel is the chord from the track's observation this many frames back
     to the searched centre (the filter's velocity lags in a turn), when that chord is at least
-    ``heading_min_chord`` (m) long; else the filter's velocity."""
+    ``heading_min_chord`` long; else the filter's velocity."""
     heading_min_chord: float = 1.0
+    """Shortest chord (m) that gives the direction of travel."""
     heading_min_speed: float = 2.0
     """Speed (m/s, world frame) from which the direction of travel decides which end is the front."""
 
