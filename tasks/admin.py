@@ -17,6 +17,7 @@ from tasks.actions.segmenters import active_model
 from tasks.actions.tasks import create_tasks_for_scene
 from tasks.actions.training import runs as training_runs
 from tasks.admin_experiments import AssignmentForm, ExperimentInline
+from tasks.admin_params import override_help
 from tasks.jobs import queue_precompute, runs_in_process
 from tasks.models import (
     AnnotationEvent,
@@ -58,6 +59,12 @@ class ImportForm(forms.Form):
                                help_text="what the boxes that come with the data become")
     synthetic = forms.IntegerField(min_value=0, max_value=20, initial=0, help_text="synthetic scenes to add")
     synthetic_frames = forms.IntegerField(min_value=1, max_value=200, initial=10)
+
+    def clean(self):
+        data = super().clean()
+        if not data.get("path", "").strip() and not data.get("synthetic"):
+            raise forms.ValidationError("give a data path, or a number of synthetic scenes to add")
+        return data
 
 
 @admin.register(Project)
@@ -110,38 +117,76 @@ class ProjectAdmin(admin.ModelAdmin):
         return [path("<int:pk>/import/", self.admin_site.admin_view(self.import_view), name="tasks_project_import")] \
             + super().get_urls()
 
+    def formfield_for_dbfield(self, db_field, request, **kwargs):
+        """The override fields carry the engine's own list of their keys (units, defaults) as help."""
+        field = super().formfield_for_dbfield(db_field, request, **kwargs)
+        if db_field.name in Project.OVERRIDE_FIELDS and field is not None:
+            field.help_text = override_help(db_field.name)
+            field.widget.attrs.update({"rows": 3, "cols": 80})
+        return field
+
     def import_view(self, request, pk):
+        """Read everything first, then import; one message per outcome (imported, already there,
+        failed). When nothing landed the form stays, with the reason, and nothing points onward."""
         project = get_object_or_404(Project, pk=pk)
         form = ImportForm(request.POST or None)
         error = ""
         if request.method == "POST" and form.is_valid():
-            scenes = []
             try:
-                if form.cleaned_data["path"]:
-                    scenes.extend(load_for_import(form.cleaned_data["path"]))
-                if form.cleaned_data["synthetic"]:
-                    n_frames = form.cleaned_data["synthetic_frames"] or 10
-                    scenes.extend(make_scene(SyntheticConfig(seed=i, n_frames=n_frames))
-                                  for i in range(form.cleaned_data["synthetic"]))
+                scenes = self._read_for_import(form.cleaned_data)
             except InputError as exc:
-                error = f"cannot read: {exc}"
+                error = f"Nothing imported: cannot read {exc}. Nothing was stored."
             else:
-                for r in import_scenes(project, scenes, form.cleaned_data["labels"]):
-                    if r.error:
-                        messages.error(request, f"{r.name}: {r.error}")
-                    else:
-                        messages.success(request, f"{r.name}: {'imported' if r.created else 'already there'}")
-                messages.info(request, "Next: select the new scenes below and run the action \"Precompute "
-                                       "segmentation, proposals and tracks\", then \"Create annotation tasks\".")
-                return redirect(reverse("admin:tasks_scene_changelist") + f"?project__id__exact={pk}")
+                error, target = self._import(request, project, scenes, form.cleaned_data["labels"])
+                if target:
+                    return redirect(target)
         context = {**self.admin_site.each_context(request), "form": form, "project": project, "error": error,
                    "title": f"Import scenes into {project}", "opts": self.model._meta}
         return render(request, "admin/tasks/import_scenes.html", context)
 
+    @staticmethod
+    def _read_for_import(data) -> list:
+        scenes = []
+        if data["path"]:
+            scenes.extend(load_for_import(data["path"]))
+        if data["synthetic"]:
+            scenes.extend(make_scene(SyntheticConfig(seed=i, n_frames=data["synthetic_frames"] or 10))
+                          for i in range(data["synthetic"]))
+        return scenes
+
+    def _import(self, request, project, scenes, labels) -> tuple[str, str]:
+        """(error for the form, "" when something landed; where to go next, "" to stay on the form)."""
+        results = import_scenes(project, scenes, labels)
+        created = [r for r in results if r.created]
+        existing = [r for r in results if not r.error and not r.created]
+        failed = [r for r in results if r.error]
+        reasons = "; ".join(f"{r.name}: {r.error}" for r in failed)
+        if not created and not existing:
+            return f"Nothing imported: {reasons}. Nothing of {'it' if len(failed) == 1 else 'them'} was stored.", ""
+        scenes_url = reverse("admin:tasks_scene_changelist")
+        if created:
+            names = ", ".join(f"{r.name} ({r.scene.frame_count} frames)" for r in created)
+            self.message_user(request, f"Imported {len(created)} scene(s): {names}. Next: select them below and run "
+                                       "the action \"Precompute segmentation, proposals and tracks\", then \"Create "
+                                       "annotation tasks\".", messages.SUCCESS)
+        if existing:
+            added = sum(r.images_added for r in existing)
+            self.message_user(request, f"Already imported, nothing new: {', '.join(r.name for r in existing)}"
+                                       + (f" ({added} camera image(s) added)" if added else "") + ".", messages.INFO)
+        if failed:
+            self.message_user(request, f"Not imported ({len(failed)} scene(s), nothing of them stored): {reasons}",
+                              messages.ERROR)
+        shown = created or existing
+        return "", scenes_url + "?id__in=" + ",".join(str(r.scene.pk) for r in shown)
+
     def render_change_form(self, request, context, *args, obj=None, **kwargs):
         if obj is not None:
-            context["import_url"] = reverse("admin:tasks_project_import", args=[obj.pk])
+            context["sane_object_tools"] = self.object_tools(request, obj)
         return super().render_change_form(request, context, *args, obj=obj, **kwargs)
+
+    def object_tools(self, request, obj) -> list[tuple[str, str]]:
+        """(label, URL) buttons of the project's page; the crowd's admin adds "Publish tasks…"."""
+        return [("Import scenes", reverse("admin:tasks_project_import", args=[obj.pk]))]
 
 
 @admin.register(Scene)

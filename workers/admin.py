@@ -1,6 +1,11 @@
 """Admin for the crowd: publish a project's tasks (dry run and cost first), HITs, crowd assignments with
 bulk approve/reject/bonus with feedback, workers with their statistics, payments, policies.
 
+Publishing is reached from three places that all lead into the one publish page (``publish_view``):
+Crowd > HITs > "Publish tasks…", the project's page, and the annotation tasks list (an action on the
+selected tasks). The work's admin cannot know the crowd (the import contracts), so this module
+re-registers the work's project and task admins as subclasses that add the button and the action.
+
 Thin: every write goes through ``workers.actions``; a backend error is shown to the manager as it is.
 """
 
@@ -15,7 +20,8 @@ from django.urls import path, reverse
 from django.utils.html import format_html
 
 from tasks.actions.annotators import set_blocked, set_simulated, set_skilled
-from tasks.models import Project
+from tasks.admin import AnnotationTaskAdmin, ProjectAdmin
+from tasks.models import AnnotationTask, Project
 from workers import conf
 from workers.actions import decisions
 from workers.actions.policy import apply_policy
@@ -62,6 +68,39 @@ class PublishForm(forms.Form):
     backend = forms.ChoiceField(choices=[(n, n) for n in NAMES], initial="builtin")
     sandbox = forms.BooleanField(required=False, initial=conf.mturk_sandbox,
                                  help_text="MTurk only: the sandbox, no real money")
+    tasks = forms.CharField(required=False, widget=forms.HiddenInput,
+                            help_text="only these tasks of the project (ids, comma-separated); empty: all open tasks")
+
+    def clean(self):
+        data = super().clean()
+        raw = (data.get("tasks") or "").strip()
+        data["task_rows"] = None
+        if not raw or data.get("project") is None:
+            return data
+        try:
+            ids = sorted({int(v) for v in raw.split(",") if v.strip()})
+        except ValueError:
+            raise forms.ValidationError(f"tasks must be task ids separated by commas, not {raw!r}") from None
+        rows = list(AnnotationTask.objects.filter(pk__in=ids).select_related("scene__project"))
+        missing = sorted(set(ids) - {t.pk for t in rows})
+        if missing:
+            raise forms.ValidationError(f"no annotation task with id {', '.join(map(str, missing))}")
+        others = [t for t in rows if t.scene.project_id != data["project"].pk]
+        if others:
+            raise forms.ValidationError(f"{len(others)} selected task(s) belong to another project than "
+                                        f"{data['project']}: choose that project, or publish one project at a time")
+        data["task_rows"] = rows
+        return data
+
+
+def publish_url(project=None, tasks=None) -> str:
+    """The one publish page, for a project or a selection of its tasks."""
+    query = []
+    if project is not None:
+        query.append(f"project={project.pk}")
+    if tasks:
+        query.append("tasks=" + ",".join(str(t.pk) for t in tasks))
+    return reverse("admin:workers_publication_publish") + ("?" + "&".join(query) if query else "")
 
 
 @admin.register(Publication)
@@ -119,24 +158,64 @@ class PublicationAdmin(ReadOnly):
             + super().get_urls()
 
     def publish_view(self, request):
-        """Step 1: choose project and backend; step 2: the dry run (what and what it costs); step 3: publish."""
-        form = PublishForm(request.POST or None, initial={"project": request.GET.get("project")})
+        """Step 1: choose project and backend; step 2: the dry run (what and what it costs); step 3: publish.
+        With ``tasks`` (from the annotation tasks list) only those tasks are planned and published."""
+        initial = {"project": request.GET.get("project"), "tasks": request.GET.get("tasks", "")}
+        form = PublishForm(request.POST or None, initial=initial)
         plan = None
         if request.method == "POST" and form.is_valid():
             project, backend, sandbox = (form.cleaned_data[k] for k in ("project", "backend", "sandbox"))
+            selected = form.cleaned_data["task_rows"]
             if request.POST.get("confirm") == "1":
-                result = publish_project(project, backend, sandbox=sandbox)
+                result = publish_project(project, backend, sandbox=sandbox, tasks=selected)
                 for task, error in result.errors:
                     messages.error(request, f"{task}: {error}")
                 if result.published:
-                    messages.success(request, f"published {len(result.published)} task(s) on {backend}")
+                    messages.success(request, f"published {len(result.published)} task(s) on {backend}: their start "
+                                              "links are below")
                 if not result.published and not result.errors:
                     messages.info(request, "nothing to publish: every task is already published")
-                return redirect(reverse("admin:workers_publication_changelist"))
-            plan = plan_publication(project, backend, sandbox=sandbox)
+                return redirect(reverse("admin:workers_publication_changelist")
+                                + f"?task__scene__project__id__exact={project.pk}")
+            plan = plan_publication(project, backend, sandbox=sandbox, tasks=selected)
+            if selected is not None:
+                planned = {item.task.pk for item in plan.items}
+                closed = [t for t in selected if t.pk not in planned]
+                if closed:
+                    plan.warnings.append(f"{len(closed)} selected task(s) are no longer open and are left out: "
+                                         + ", ".join(f"{t} ({t.get_status_display()})" for t in closed))
+        tasks_value = (request.POST or request.GET).get("tasks", "").strip()
         context = {**self.admin_site.each_context(request), "form": form, "plan": plan, "opts": self.model._meta,
-                   "title": "Publish tasks to the crowd"}
+                   "title": "Publish tasks to the crowd", "tasks_value": tasks_value,
+                   "selected_count": len([v for v in tasks_value.split(",") if v.strip()])}
         return render(request, "workers/admin/publish.html", context)
+
+
+class CrowdProjectAdmin(ProjectAdmin):
+    """The project's page with "Publish tasks…" beside "Import scenes"."""
+
+    def object_tools(self, request, obj):
+        return super().object_tools(request, obj) + [("Publish tasks…", publish_url(obj))]
+
+
+class CrowdAnnotationTaskAdmin(AnnotationTaskAdmin):
+    """The annotation tasks list with an action that publishes the selected tasks (the one publish page)."""
+
+    actions = [*AnnotationTaskAdmin.actions, "publish_selected"]
+
+    @admin.action(description="Publish selected tasks to the crowd… (dry run and cost first)")
+    def publish_selected(self, request, queryset):
+        projects = {t.scene.project for t in queryset.select_related("scene__project")}
+        if len(projects) != 1:
+            self.message_user(request, f"the selected tasks belong to {len(projects)} projects: select the tasks of "
+                                       "one project (filter the list by project) and publish again", messages.ERROR)
+            return None
+        return redirect(publish_url(projects.pop(), queryset.order_by("pk")))
+
+
+for model, model_admin in ((Project, CrowdProjectAdmin), (AnnotationTask, CrowdAnnotationTaskAdmin)):
+    admin.site.unregister(model)
+    admin.site.register(model, model_admin)
 
 
 class DecisionForm(forms.Form):

@@ -20,8 +20,16 @@ class Project(models.Model):
     name = models.CharField(max_length=200, unique=True)
     description = models.TextField(blank=True)
     ontology = models.JSONField(default=default_ontology, help_text="class names workers may choose")
-    oneclick_params = models.JSONField(default=dict, blank=True, help_text="overrides of OneClickParams")
-    tracking_params = models.JSONField(default=dict, blank=True, help_text="overrides of TrackingParams")
+    oneclick_params = models.JSONField(
+        "one-click overrides", default=dict, blank=True,
+        help_text="overrides of the engine's one-click parameters (sane.oneclick.OneClickParams), a JSON object of "
+                  "key: value; every key with its unit and default is listed in the admin's project form, and an "
+                  "unknown key or a bad value is refused")
+    tracking_params = models.JSONField(
+        "tracking overrides", default=dict, blank=True,
+        help_text="overrides of the engine's tracking parameters (sane.tracking.TrackingParams), a JSON object of "
+                  "key: value; every key with its unit and default is listed in the admin's project form, and an "
+                  "unknown key or a bad value is refused")
     default_tracker = models.CharField(max_length=20, default="guided",
                                        choices=[("guided", "guided"), ("motion", "motion"), ("copy", "copy")])
     assignments_per_task = models.PositiveSmallIntegerField(default=3)
@@ -41,6 +49,37 @@ class Project(models.Model):
 
     def __str__(self) -> str:
         return self.name
+
+    OVERRIDE_FIELDS = ("oneclick_params", "tracking_params")
+
+    @staticmethod
+    def overridden(field_name: str):
+        """(engine parameter class, its name in messages) of an override field. Imported when first
+        asked: the engine's one-click pulls in scipy, which loading the models does not need."""
+        if field_name == "oneclick_params":
+            from sane.oneclick import OneClickParams
+
+            return OneClickParams, "one-click"
+        if field_name == "tracking_params":
+            from sane.tracking import TrackingParams
+
+            return TrackingParams, "tracking"
+        raise KeyError(field_name)
+
+    def clean(self):
+        """Every override key must be a parameter of the engine and its value of the parameter's type
+        (and one the engine accepts): a typo would otherwise be ignored, or fail a worker's click."""
+        from sane.paramdoc import check_overrides
+
+        errors = {}
+        for name in self.OVERRIDE_FIELDS:
+            cls, label = self.overridden(name)
+            try:
+                check_overrides(cls, getattr(self, name), label)
+            except InputError as exc:
+                errors[name] = exc.reason
+        if errors:
+            raise ValidationError(errors)
 
 
 class Experiment(models.Model):
