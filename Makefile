@@ -23,7 +23,7 @@ node_modules/.installed: package.json package-lock.json
 
 setup: $(VENV)/.installed node_modules/.installed
 
-# `make demo PORT=8301`: the server, and the crowd start links demo_setup and the admin publish, use
+# `make demo PORT=8301`: the server, and the crowd start links publish_tasks and the admin publish, use
 # SANE_SITE_URL (default http://HOST:PORT). The admin account keeps its password; RESET_ADMIN=1 sets a new one.
 SANE_SITE_URL ?= http://$(HOST):$(PORT)
 RESET_ADMIN ?=
@@ -31,13 +31,15 @@ DEMO_ADMIN_FILE ?= $(or $(SANE_VAR_DIR),var)/demo-admin.txt
 
 demo: export SANE_SITE_URL := $(SANE_SITE_URL)
 demo: setup
-	@echo "==> [1/4] database: applying migrations"
+	@echo "==> [1/5] database: applying migrations"
 	$(PY) manage.py migrate --noinput
-	@echo "==> [2/4] admin account"
+	@echo "==> [2/5] admin account"
 	$(PY) manage.py bootstrap_admin --remember $(DEMO_ADMIN_FILE)$(if $(filter 1 yes true,$(RESET_ADMIN)), --reset-password)
-	@echo "==> [3/4] demo project: import, precompute (about a minute the first time), annotation tasks"
+	@echo "==> [3/5] demo project: import, precompute (about a minute the first time), annotation tasks"
 	$(PY) manage.py demo_setup
-	@echo "==> [4/4] starting the server"
+	@echo "==> [4/5] crowd: publishing the demo tasks on the built-in back end (start links for any marketplace; once)"
+	$(PY) manage.py publish_tasks --project Demo --backend builtin
+	@echo "==> [5/5] starting the server"
 	@$(PY) manage.py demo_summary --remember $(DEMO_ADMIN_FILE)
 	$(PY) manage.py runserver $(HOST):$(PORT)
 
