@@ -4,12 +4,22 @@ time per object, and the report's data. Everything that writes lives in ``tasks.
 A task's submissions are the live (not deleted) boxes of its submitted assignments on the task's
 frames; workers are named by assignment id (a string), so one person's two assignments never mix.
 The reference is the ReferenceBox rows of the task's gold frames. Frames are named by their index.
+
+When QA runs by itself (``readiness``, the one rule behind ``is_complete``, ``coverage``, the review's
+state, the submit trigger and the sweep): QA waits for the crowd. ``assignments_wanted`` counts the
+crowd's submissions (what the task's HIT offers); every crowd assignment still being worked on is
+waited for, and so are the wanted ones nobody has taken yet. A staff user's own assignment
+(``Assignment.user``, no crowd annotator: a project manager or reviewer annotating for themselves)
+never holds QA up and never stands in for a crowd submission: open, QA does not wait for it;
+submitted, its boxes are in the QA as one more worker (``STAFF_TRUST``). A task no crowd annotator
+has had an assignment of (work done in-house by staff) counts its staff submissions instead.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass, field
 
 from sane.qa import QA_VERSION, Annotation, QAParams, QAResult, aggregate, quality
 from tasks.effort import actions_per_object
@@ -32,19 +42,90 @@ def qa_assignments(task: AnnotationTask) -> list[Assignment]:
     return list(task.assignments.filter(status__in=DONE).select_related("annotator", "user").order_by("pk"))
 
 
+def is_staff_own(assignment: Assignment) -> bool:
+    """A staff user's own assignment (a user and no crowd annotator): QA never waits for it."""
+    return bool(assignment.user_id) and not assignment.annotator_id
+
+
+@dataclass
+class Readiness:
+    """Where a task stands for QA (see the module's docstring for the rule).
+
+    ``counted``: submissions that count toward ``wanted``; ``extra``: staff submissions that are in the
+    QA but do not count (a crowd task); ``waiting``: open assignments QA waits for; ``not_waited``:
+    open staff assignments it does not wait for; ``untaken``: wanted submissions nobody has taken yet.
+    """
+
+    wanted: int
+    counted: list = field(default_factory=list)
+    extra: list = field(default_factory=list)
+    waiting: list = field(default_factory=list)
+    not_waited: list = field(default_factory=list)
+
+    @property
+    def untaken(self) -> int:
+        return max(0, self.wanted - len(self.counted) - len(self.waiting))
+
+    @property
+    def complete(self) -> bool:
+        return len(self.counted) >= self.wanted and not self.waiting
+
+    def waiting_for(self) -> list[dict]:
+        """Who QA waits for, as the review lists them (assignment id, name, status)."""
+        return [{"assignment": a.pk, "label": worker_label(a), "status": a.get_status_display()} for a in self.waiting]
+
+    def waiting_text(self) -> str:
+        """Whom QA waits for in words ("carl #7 (in progress) and 1 more submission (nobody has taken it
+        yet)"), or "" when it waits for nobody."""
+        parts = [f"{short_label(worker_label(a))} #{a.pk} ({a.get_status_display()})" for a in self.waiting]
+        if self.untaken == 1:
+            parts.append("1 more submission (nobody has taken it yet)")
+        elif self.untaken:
+            parts.append(f"{self.untaken} more submissions (nobody has taken them yet)")
+        if len(parts) <= 1:
+            return "".join(parts)
+        return ", ".join(parts[:-1]) + " and " + parts[-1]
+
+
+def readiness(task: AnnotationTask) -> Readiness:
+    """The one rule for when a task's QA runs by itself: ``Readiness.complete``."""
+    rows = list(task.assignments.select_related("annotator", "user").order_by("pk"))
+    crowd_task = any(not is_staff_own(a) for a in rows)
+    out = Readiness(wanted=max(1, task.assignments_wanted))
+    for a in rows:
+        staff = is_staff_own(a)
+        if a.status in DONE:
+            (out.extra if staff and crowd_task else out.counted).append(a)
+        elif a.status in OPEN:
+            (out.not_waited if staff else out.waiting).append(a)
+    return out
+
+
 def is_complete(task: AnnotationTask) -> bool:
-    """All wanted assignments are in and none is still being worked on."""
-    statuses = list(task.assignments.values_list("status", flat=True))
-    return sum(s in DONE for s in statuses) >= max(1, task.assignments_wanted) and not any(s in OPEN for s in statuses)
+    """Every wanted submission is in and QA waits for nobody (``readiness``)."""
+    return readiness(task).complete
 
 
 def coverage(task: AnnotationTask, assignments=None) -> dict:
-    """How much of the task a report rests on: submitted assignments of those wanted, and whether it is
-    ``partial`` (a reviewer ran QA before every wanted assignment was in)."""
-    submitted = len(qa_assignments(task) if assignments is None else assignments)
-    statuses = list(task.assignments.values_list("status", flat=True))
-    return {"submitted": submitted, "wanted": max(1, task.assignments_wanted),
-            "open": sum(s in OPEN for s in statuses), "partial": not is_complete(task)}
+    """How much of the task a report rests on: counted submissions of those wanted, staff submissions
+    beside them, whom QA still waits for, and whether it is ``partial`` (a reviewer ran QA before QA
+    waited for nobody)."""
+    r = readiness(task)
+    if assignments is not None:
+        ids = {a.pk for a in assignments}
+        r.counted = [a for a in r.counted if a.pk in ids]
+        r.extra = [a for a in r.extra if a.pk in ids]
+    return {"submitted": len(r.counted), "wanted": r.wanted, "open": len(r.waiting), "partial": not r.complete,
+            "staff": len(r.extra), "untaken": r.untaken, "waiting_for": r.waiting_for()}
+
+
+def partial_sentence(submitted: int, r: Readiness) -> str:
+    """The one sentence that says what a partial report is and when QA runs again by itself."""
+    head = f"Partial QA on {submitted} of {r.wanted} wanted submissions, so no scores, trust or pay yet: "
+    if r.complete:
+        return head + "every wanted submission is in now, so QA runs again by itself."
+    verb = "is" if len(r.waiting) + r.untaken == 1 else "are"
+    return head + f"QA runs again by itself when {r.waiting_text()} {verb} in."
 
 
 def is_partial(report: QAReport | None) -> bool:
@@ -65,6 +146,20 @@ def worker_label(assignment: Assignment) -> str:
     if assignment.user_id:
         return assignment.user.get_username()
     return f"assignment {assignment.pk}"
+
+
+SHORT_LABEL = 12
+
+
+def short_label(label: str) -> str:
+    """A worker's name for a narrow column: without a backend prefix ("builtin:sim-1-w0" is
+    "sim-1-w0"), cut in the middle past ``SHORT_LABEL`` characters so both ends stay. The review puts
+    the assignment id beside it, which tells two workers apart whatever their names."""
+    name = label.rsplit(":", 1)[-1].strip() or label
+    if len(name) <= SHORT_LABEL:
+        return name
+    head = (SHORT_LABEL - 1) // 2
+    return f"{name[:head]}…{name[-(SHORT_LABEL - 1 - head):]}"
 
 
 def person_key(assignment: Assignment) -> str:

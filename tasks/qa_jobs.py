@@ -1,10 +1,13 @@
 """Celery jobs of the QA module (imported by tasks.jobs so workers register them).
 
-A submission (``tasks.signals.assignment_submitted``) queues the task's QA job once its last wanted
-assignment is in; the job runs after the transaction commits. ``qa_sweep`` is the safety net a
-periodic schedule (Celery beat) runs: it (re)computes every complete task, a no-op for tasks whose
-report is current. What follows a new report (trust, the crowd's approval policy) is up to the
-receivers of ``tasks.signals.qa_report_stored``.
+A task's QA runs by itself once QA waits for nobody (``tasks.qa.readiness``: the crowd's wanted
+submissions are in and no crowd assignment is still open; a staff user's own assignment is never
+waited for). Whatever happened last queues it: a submission (``tasks.signals.assignment_submitted``),
+or open assignments that ended without one (the crowd's expiry calls ``assignments_ended``). The job
+runs after the transaction commits and is keyed (``tasks.actions.qa.run_task_qa``): queued twice, it
+stores one report. ``qa_sweep`` is the safety net a periodic schedule (Celery beat) runs: it
+(re)computes every complete task, a no-op for tasks whose report is current. What follows a new
+report (trust, the crowd's approval policy) is up to the receivers of ``tasks.signals.qa_report_stored``.
 """
 
 from __future__ import annotations
@@ -40,7 +43,8 @@ def qa_sweep(project_id: int | None = None) -> dict:
 
 
 def queue_task_qa(task, on_commit: bool = True) -> bool:
-    """Queue the task's QA job when all its assignments are in; returns whether it was queued."""
+    """Queue the task's QA job when QA waits for nobody (``tasks.qa.is_complete``); returns whether it
+    was queued."""
     if not is_complete(task):
         return False
     if on_commit:
@@ -53,6 +57,12 @@ def queue_task_qa(task, on_commit: bool = True) -> bool:
 def assignment_submitted(assignment, on_commit: bool = True) -> bool:
     """After an assignment's status becomes submitted: queue its task's QA when that is complete."""
     return queue_task_qa(assignment.task, on_commit=on_commit)
+
+
+def assignments_ended(tasks, on_commit: bool = True) -> list[int]:
+    """After open assignments of ``tasks`` ended without a submission (expired, returned): queue the QA
+    of each task that QA now waits for nobody on. Returns the ids of the tasks queued."""
+    return [task.pk for task in {t.pk: t for t in tasks}.values() if queue_task_qa(task, on_commit=on_commit)]
 
 
 def on_assignment_submitted(sender, assignment, **kwargs) -> None:

@@ -64,23 +64,26 @@ def _frame_arg(request, task: AnnotationTask) -> int:
 # --- pages ----------------------------------------------------------------------------------------
 
 
-def qa_state(task: AnnotationTask, report, submitted: int) -> dict:
-    """Where a task stands for the reviewer: submissions in of those wanted, and its QA."""
-    wanted = max(1, task.assignments_wanted)
+def qa_state(task: AnnotationTask, report, r: qa.Readiness | None = None) -> dict:
+    """Where a task stands for the reviewer: submissions in of those wanted, whom QA waits for
+    (``tasks.qa.readiness``, the rule QA itself follows), and its QA."""
+    r = qa.readiness(task) if r is None else r
+    submitted, waiting = len(r.counted), r.waiting_text()
     if report is None:
-        state, label = "pending", f"QA pending: {submitted} of {wanted} submitted"
-        if submitted >= wanted:
-            label += " (QA is queued)"
-        else:
-            label += " (QA runs when the last is in; Run QA looks at what is in now)"
+        state, label = "pending", f"QA pending: {submitted} of {r.wanted} submitted"
+        label += " (QA waits for nobody: it is queued)" if r.complete else f"; QA waits for {waiting}"
     elif qa.is_partial(report):
         cov = report.data.get("coverage") or {}
-        state, label = "partial", f"partial QA on {cov.get('submitted', '?')} of {cov.get('wanted', wanted)} submitted"
-        if submitted > int(cov.get("submitted") or 0):
-            label += f" ({submitted} in now: run QA again)"
+        state = "partial"
+        label = f"partial QA on {cov.get('submitted', '?')} of {cov.get('wanted', r.wanted)} submitted"
+        label += " (every wanted submission is in now: QA runs again by itself)" if r.complete \
+            else f"; QA waits for {waiting}"
     else:
         state, label = "report", "QA report"
-    return {"state": state, "label": label, "submitted": submitted, "wanted": wanted}
+    return {"state": state, "label": label, "submitted": submitted, "wanted": r.wanted, "complete": r.complete,
+            "waiting_text": waiting,
+            "sentence": qa.partial_sentence(int((report.data.get("coverage") or {}).get("submitted") or 0), r)
+            if state == "partial" else ""}
 
 
 @staff_member_required
@@ -96,8 +99,9 @@ def index(request):
         for task in tasks:
             report = qa.latest_report(task)
             clusters = (report.data.get("clusters", []) if report else [])
-            rows.append({"task": task, "report": report, "complete": qa.is_complete(task),
-                         "qa": qa_state(task, report, task.submitted), "clusters": len(clusters),
+            state = qa_state(task, report)
+            rows.append({"task": task, "report": report, "complete": state["complete"],
+                         "qa": state, "clusters": len(clusters),
                          "majority": sum(bool(c.get("in_result")) for c in clusters),
                          "accepted": report.boxes.filter(accepted=True).count() if report else 0,
                          "consensus_gold": (report.data.get("consensus_gold") or {}) if report else {}})
@@ -129,29 +133,53 @@ def project_report(request, pk: int):
 
 
 def _worker_rows(report, task: AnnotationTask) -> list[dict]:
+    """The workers the review shows: the report's, then the submitted assignments the report does not
+    hold (all of them before QA), so a reviewer sees every submission's boxes from the first one on.
+    Each has a colour and a short name with its assignment id (``short``, ``assignment``), which tell
+    two workers apart in a narrow column whatever their names."""
     data = report.data if report else {}
-    infos = data.get("assignments") or {}
+    infos = dict(data.get("assignments") or {})
+    keys = list(data.get("workers", []))
+    later = [a for a in qa.qa_assignments(task) if qa.worker_key(a) not in set(keys)]
+    for a in later:
+        infos[qa.worker_key(a)] = {"assignment": a.pk, "annotator": a.annotator_id, "label": qa.worker_label(a),
+                                   "group": qa.group_of(a), "tool_config": a.tool_config}
+    keys += [qa.worker_key(a) for a in later]
     trust = dict(Annotator.objects.filter(pk__in=[i["annotator"] for i in infos.values() if i.get("annotator")])
                  .values_list("pk", "trust"))
     out = []
-    for n, w in enumerate(data.get("workers", [])):
-        info = (data.get("assignments") or {}).get(w, {})
-        agree = (data.get("agreement") or {}).get(w) or {}
-        gold = (data.get("gold") or {}).get(w) or {}
-        out.append({"key": w, "label": info.get("label", w), "colour": WORKER_COLOURS[n % len(WORKER_COLOURS)],
+    for n, w in enumerate(keys):
+        info = infos.get(w, {})
+        label = info.get("label", w)
+        out.append({"key": w, "label": label, "short": qa.short_label(label),
+                    "assignment": info.get("assignment", int(w) if str(w).isdigit() else w),
+                    "colour": WORKER_COLOURS[n % len(WORKER_COLOURS)], "in_report": n < len(keys) - len(later),
                     "group": info.get("group"),
                     "tool_config": configuration_name(info.get("tool_config") or ""),
-                    "agreement": agree, "gold": gold, "time": info.get("time") or {},
+                    "agreement": (data.get("agreement") or {}).get(w) or {},
+                    "gold": (data.get("gold") or {}).get(w) or {}, "time": info.get("time") or {},
                     "trust": trust.get(info.get("annotator")),
                     "tracks": ((data.get("agreement_tracks") or {}).get(w) or {})})
     return out
 
 
-def _submissions(task: AnnotationTask) -> list[dict]:
-    """The task's assignments as the reviewer sees them before (or besides) a QA report."""
-    return [{"label": qa.worker_label(a), "status": a.get_status_display(), "submitted_at": a.submitted_at,
-             "boxes": a.boxes.filter(deleted=False).count()}
-            for a in task.assignments.select_related("annotator", "user").order_by("pk")]
+# what the review says of each assignment against the QA rule (tasks.qa.readiness)
+QA_ROLE = {"counted": "in", "extra": "in, beside the wanted (staff's own)", "waiting": "QA waits for it",
+           "not_waited": "not waited for (staff's own)"}
+
+
+def _submissions(task: AnnotationTask, r: qa.Readiness) -> list[dict]:
+    """The task's assignments as the reviewer sees them before (or besides) a QA report, each with what
+    QA makes of it (in, waited for, not waited for)."""
+    role = {a.pk: QA_ROLE[name] for name in QA_ROLE for a in getattr(r, name)}
+    waited = {a.pk for a in r.waiting}
+    rows = task.assignments.select_related("annotator", "user").annotate(
+        live=Count("boxes", filter=Q(boxes__deleted=False))).order_by("pk")
+    return [{"assignment": a.pk, "label": qa.worker_label(a), "short": qa.short_label(qa.worker_label(a)),
+             "who": "staff" if qa.is_staff_own(a) else "crowd", "status": a.get_status_display(),
+             "submitted_at": a.submitted_at, "boxes": a.live, "qa": role.get(a.pk, "-"),
+             "waited": a.pk in waited}
+            for a in rows]
 
 
 def _cluster_info(report) -> list[dict]:
@@ -171,6 +199,7 @@ def task_review(request, pk: int):
     if frame is None:
         return _bad(request, InputError(f"the scene has no frame {index}"))
     gold = set(qa.gold_frames(task))
+    ready = qa.readiness(task)
     workers = _worker_rows(report, task)
     labels = {w["key"]: w["label"] for w in workers}
     clusters = _cluster_info(report)
@@ -188,9 +217,9 @@ def task_review(request, pk: int):
         "task": task, "report": report, "frame": frame, "frames": frames, "gold": gold, "workers": workers,
         "boxes": boxes, "ontology": task.scene.project.ontology or [],
         "accepted": report.boxes.filter(accepted=True).count() if report else 0,
-        "complete": qa.is_complete(task), "review": (report.data.get("review") if report else None),
-        "qa": qa_state(task, report, len(qa.qa_assignments(task))),
-        "submissions": _submissions(task),
+        "complete": ready.complete, "review": (report.data.get("review") if report else None),
+        "qa": qa_state(task, report, ready),
+        "submissions": _submissions(task, ready),
         "prev": index - 1 if index > task.frame_start else None,
         "next": index + 1 if index < task.frame_end else None,
         "data_url": reverse("review:frame_data", args=[task.pk, index]),
@@ -218,18 +247,21 @@ def frame_data(request, pk: int, index: int):
                 membership[ids[m["index"]]] = (ci, m["iou"])
     workers = []
     rows = _worker_rows(report, task)
-    if report:
-        all_ids = [i for ids in (data.get("box_ids") or {}).values() for i in ids]
-        by_assignment: dict = {}
-        for b in Box.objects.filter(pk__in=all_ids, frame=frame).order_by("track_id"):
-            by_assignment.setdefault(str(b.assignment_id), []).append(b)
-        for w in rows:
-            workers.append({"key": w["key"], "label": w["label"], "colour": w["colour"],
-                            "agreement_iou": w["agreement"].get("mean_iou"),
-                            "boxes": [{"id": b.pk, "box": list(b.as_array()), "class": b.class_name,
-                                       "track_id": b.track_id, "cluster": membership.get(b.pk, (None, None))[0],
-                                       "iou": membership.get(b.pk, (None, None))[1]}
-                                      for b in by_assignment.get(w["key"], [])]})
+    box_ids = data.get("box_ids") or {}
+    stored = [i for w in rows if w["in_report"] for i in box_ids.get(w["key"], [])]
+    later = [w["assignment"] for w in rows if not w["in_report"]]
+    by_assignment: dict = {}
+    for b in Box.objects.filter(Q(pk__in=stored) | Q(assignment_id__in=later, deleted=False),
+                                frame=frame).order_by("track_id", "pk"):
+        by_assignment.setdefault(str(b.assignment_id), []).append(b)
+    for w in rows:
+        workers.append({"key": w["key"], "label": w["label"], "short": w["short"], "assignment": w["assignment"],
+                        "colour": w["colour"], "in_report": w["in_report"],
+                        "agreement_iou": w["agreement"].get("mean_iou"),
+                        "boxes": [{"id": b.pk, "box": list(b.as_array()), "class": b.class_name,
+                                   "track_id": b.track_id, "cluster": membership.get(b.pk, (None, None))[0],
+                                   "iou": membership.get(b.pk, (None, None))[1]}
+                                  for b in by_assignment.get(w["key"], [])]})
     consensus = []
     if report:
         for cb in report.boxes.filter(frame=frame).order_by("cluster"):

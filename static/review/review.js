@@ -15,13 +15,20 @@ const bev = document.getElementById("review-bev");
 const ctx = bev.getContext("2d");
 // The frame view gives up width (down to 560 px) so the box and worker tables keep about 600 px beside
 // it at 1440 px; the canvas keeps one canvas pixel per CSS pixel (its drawing buffer is resized, not scaled).
-const PANEL_PX = 600, VIEW_MIN_PX = 560, VIEW_MAX_PX = 900;
+// Tables wider than that (many workers) take more, down to VIEW_FLOOR_PX for the view, so no column is cut.
+const PANEL_PX = 600, VIEW_MIN_PX = 560, VIEW_MAX_PX = 900, VIEW_FLOOR_PX = 460;
+function setViewWidth(width) {
+  if (bev.width !== width) bev.width = width;
+  document.documentElement.style.setProperty("--review-view-w", `${width}px`);
+}
 function fitLayout() {
   const main = document.querySelector("main");
   const pad = main ? parseFloat(getComputedStyle(main).paddingLeft) + parseFloat(getComputedStyle(main).paddingRight) : 0;
   const width = Math.round(Math.max(VIEW_MIN_PX, Math.min(VIEW_MAX_PX, window.innerWidth - pad - 24 - PANEL_PX - 16)));
-  if (bev.width !== width) bev.width = width;
-  document.documentElement.style.setProperty("--review-view-w", `${width}px`);
+  setViewWidth(width);
+  const panel = document.querySelector(".review-boxes");
+  const over = panel ? panel.scrollWidth - panel.clientWidth : 0;
+  if (over > 0) setViewWidth(Math.max(VIEW_FLOOR_PX, width - over - 4));
 }
 fitLayout();
 document.getElementById("consensus-table")?.classList.add("js"); // fix rows show for the selected box only
@@ -104,7 +111,9 @@ function drawDraft(b) {
 }
 
 function fitView() {
-  const boxes = [...state.data.consensus, ...state.data.reference].map((b) => b.box);
+  // before QA there is no consensus: the submitted boxes say where to look
+  const boxes = [...state.data.consensus, ...state.data.reference, ...state.data.workers.flatMap((w) => w.boxes)]
+    .map((b) => b.box);
   if (!boxes.length) { state.view = { cx: 15, cy: 0, scale: bev.height / 60 }; return; }
   const xs = boxes.map((b) => b[0]), ys = boxes.map((b) => b[1]);
   const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
@@ -306,9 +315,22 @@ function aim3d() {
   three.controls.update();
 }
 
+// The workers' toggle says how many boxes it shows, and cannot be ticked for nothing.
+function labelWorkersToggle() {
+  const box = document.getElementById("show-workers");
+  if (!box) return;
+  const n = state.data.workers.reduce((k, w) => k + w.boxes.length, 0);
+  box.disabled = n === 0;
+  box.closest("label").title = n ? `${n} box(es) of ${state.data.workers.length} submitted assignment(s) on this frame`
+    : "no submitted assignment has a box on this frame";
+  const count = document.getElementById("workers-count");
+  if (count) count.textContent = ` (${n})`;
+}
+
 async function main() {
   try {
     state.data = await api.get(root.dataset.frameUrl);
+    labelWorkersToggle();
     fitView(); drawBev();
     const { buffer } = await api.points(root.dataset.pointsUrl);
     state.points = await decodePayload(buffer);

@@ -24,10 +24,10 @@ log = logging.getLogger(__name__)
 def run_task_qa(task_id: int) -> dict:
     """Compute and store the task's QA report unless the same one exists; returns a summary.
 
-    Run before every wanted assignment is in (a reviewer's "Run QA" on what is in), the report is
-    ``partial`` (``tasks.qa.coverage``): the review page shows it, but it writes no scores on the
-    assignments, leaves the task's status and is not announced, so no trust moves and no pay is
-    decided on part of the crowd. When the last assignment is in, QA runs again (``tasks.qa_jobs``);
+    Run while QA still waits for someone (``tasks.qa.readiness``: a reviewer's "Run QA" on what is in),
+    the report is ``partial`` (``tasks.qa.coverage``): the review page shows it, but it writes no
+    scores on the assignments, leaves the task's status and is not announced, so no trust moves and no
+    pay is decided on part of the crowd. When QA waits for nobody, it runs again (``tasks.qa_jobs``);
     if the submissions are the same, the partial report becomes the task's report then.
     """
     task = AnnotationTask.objects.select_related("scene__project").get(pk=task_id)
@@ -67,11 +67,9 @@ def run_task_qa(task_id: int) -> dict:
         report = QAReport.objects.get(task=task, key=key)
         return {"task": task_id, "report": report.pk, "skipped": True}
     if partial:
-        cov = data["coverage"]
         return {"task": task_id, "report": report.pk, "clusters": len(result.clusters),
                 "result_boxes": len(result.result_clusters()), "partial": True,
-                "reason": f"QA on {cov['submitted']} of {cov['wanted']} wanted assignment(s): a partial report "
-                          "(no scores, trust or pay until the last one is in)"}
+                "reason": qa.partial_sentence(data["coverage"]["submitted"], qa.readiness(task))}
     out = {"task": task_id, "report": report.pk, "clusters": len(result.clusters),
            "result_boxes": len(result.result_clusters())}
     announced = {}

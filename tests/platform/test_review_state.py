@@ -75,7 +75,8 @@ def test_early_qa_is_partial_then_the_last_submission_runs_qa(admin_client, one_
         assert QAReport.objects.filter(task=task).count() == 1 + n
     final = QAReport.objects.filter(task=task).order_by("-pk").first()
     assert not is_partial(final) and final.data["coverage"] == {"submitted": 3, "wanted": 3, "open": 0,
-                                                                "partial": False}
+                                                                "partial": False, "staff": 0, "untaken": 0,
+                                                                "waiting_for": []}
     task.refresh_from_db()
     alice.refresh_from_db()
     assert task.status == AnnotationTask.Status.COMPLETE and alice.agreement_iou is not None

@@ -16,6 +16,7 @@ from django.utils import timezone
 
 from tasks.actions.experiments import configuration_for
 from tasks.models import Assignment
+from tasks.qa_jobs import assignments_ended
 from workers.actions.publishing import backend_for
 from workers.backends.base import CrowdBackend, RemoteAssignment
 from workers.models import CrowdAssignment, Payment, Publication, Worker, worker_of
@@ -26,11 +27,15 @@ OPEN = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS)
 
 
 def expire_overdue(pub: Publication, now=None) -> int:
-    """Built-in assignments started longer ago than the allowed duration and not submitted: expired."""
+    """Built-in assignments started longer ago than the allowed duration and not submitted: expired.
+    QA no longer waits for them: where that was the last thing it waited for, it is queued now."""
     now = now or timezone.now()
     cutoff = now - timedelta(seconds=pub.assignment_duration_s)
-    return Assignment.objects.filter(crowd__publication=pub, status__in=OPEN, created_at__lt=cutoff) \
+    n = Assignment.objects.filter(crowd__publication=pub, status__in=OPEN, created_at__lt=cutoff) \
         .update(status=Assignment.Status.EXPIRED)
+    if n:
+        assignments_ended([pub.task])
+    return n
 
 
 def _record_remote_decision(crowd: CrowdAssignment, remote: RemoteAssignment) -> bool:
