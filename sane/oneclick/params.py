@@ -183,6 +183,14 @@ class OneClickParams:
     person_centre_behind: float = 0.05
     """Metres behind the points' mean, along the line of sight, where a person's centre lies: the
     scanner sees the near half of a body about 0.3 m deep, densest where it faces the sensor."""
+    refit_faceless_length: float = 2.5
+    """A box the user asks to re-fit that is no longer than this (m), over points that spread no
+    farther, is a person, a rider or something as small: its points show no faces a rectangle fit
+    could take a heading from (the tracker's ``heading_min_length`` says the same), so the re-fit
+    keeps the box's heading and size and only centres it on the points (as ``person_centre_from_mean``)
+    and sets its height. On KITTI object + object_extra, boxes perturbed from the reference
+    (``scripts/refit_check.py``): the rectangle fit took pedestrians from BEV IoU 0.64 to 0.45,
+    this takes them to 0.73 (cyclists 0.35 to 0.49 and 0.69). 0 turns it off."""
 
     # --- heading direction (which end is the front; see ``heading``) ----------------------------
     heading_from_shape: bool = True

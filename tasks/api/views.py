@@ -148,12 +148,12 @@ class Refit(AssignmentAPIView):
     throttle_classes = [OneClickThrottle]
 
     @extend_schema(tags=TAG, request=s.BoxGeometryRequestSerializer,
-                   responses={200: s.BoxGeometryResponseSerializer, **_errors(400, 403, 413, 404)},
-                   summary="Re-fit a box to the points it holds")
+                   responses={200: s.RefitResponseSerializer, **_errors(400, 403, 413, 404)},
+                   summary="Re-fit a box to the points it holds, kept only where it fits them better")
     def post(self, request, pk, index):
         assignment = self.assignment(pk)
         data = self.valid(s.BoxGeometryRequestSerializer, request.data)
-        return Response({"box": act.refit_box(assignment, index, data["box"], data.get("class_name"))})
+        return Response(act.refit_box(assignment, index, data["box"], data.get("class_name")))
 
 
 class EstimateHeight(AssignmentAPIView):

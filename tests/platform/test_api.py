@@ -232,9 +232,11 @@ def test_refit_and_estimate_height_pull_a_sloppy_box_onto_the_car(scene):
     frame, ref = first_car(scene)
     truth = ref.as_array()
     sloppy = truth + np.array([0.4, -0.3, 0.5, 0.6, 0.3, 0.8, 0.1])
-    fitted = c.post(api(a, "frames/0/refit/"), {"box": sloppy.tolist(), "class_name": "Car"},
-                    format="json").json()["box"]
+    body = c.post(api(a, "frames/0/refit/"), {"box": sloppy.tolist(), "class_name": "Car"}, format="json").json()
+    fitted = body["box"]
     assert bev_iou(np.array(fitted), truth) > bev_iou(sloppy, truth)
+    assert body["kept"] == "refit" and body["refit"] == fitted and body["reason"]
+    assert body["points"]["total"] >= body["points"]["refit"] >= body["points"]["original"]
     tall = truth.copy()
     tall[2] += 1.0
     tall[5] += 1.5
@@ -242,6 +244,23 @@ def test_refit_and_estimate_height_pull_a_sloppy_box_onto_the_car(scene):
     np.testing.assert_allclose(h[[0, 1, 3, 4, 6]], tall[[0, 1, 3, 4, 6]])  # the footprint is kept
     assert abs((h[2] - h[5] / 2) - (truth[2] - truth[5] / 2)) < 0.3  # bottom back on the ground
     assert abs(h[5] - truth[5]) < 0.4
+
+
+def test_refit_that_would_fit_worse_keeps_the_box_and_says_so(scene, monkeypatch):
+    import sane.oneclick.refit as refit
+
+    a = make_assignment(scene)
+    c = worker_client(a)
+    _, ref = first_car(scene)
+    truth = ref.as_array()
+    off = truth.copy()
+    off[0] += 3.0  # a re-fit that slid onto the empty road beside the car
+    monkeypatch.setattr(refit, "fit_box_to_points", lambda *args, **kw: off.copy())
+    body = c.post(api(a, "frames/0/refit/"), {"box": truth.tolist(), "class_name": "Car"}, format="json").json()
+    assert body["kept"] == "original" and "fewer" in body["reason"]
+    np.testing.assert_allclose(body["box"], truth, atol=1e-9)
+    np.testing.assert_allclose(body["refit"], off, atol=1e-9)
+    assert body["points"]["original"] > body["points"]["refit"]
 
 
 def test_track_to_next_frame_with_each_tracker(scene):

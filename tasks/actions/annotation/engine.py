@@ -13,12 +13,11 @@ import numpy as np
 from django.conf import settings
 
 from sane.errors import InputError
-from sane.oneclick import OneClickParams, estimate_height, fit_box_to_points, one_click
+from sane.oneclick import OneClickParams, estimate_height, one_click, refit_keep_better
 from sane.tracking import (
     Observation,
     TrackingParams,
     apply_track_size,
-    motion_only,
     track_front,
     track_next_frame,
     track_size,
@@ -96,16 +95,21 @@ def oneclick_answer(assignment: Assignment, frame: Frame, run, overrides: dict |
     return out
 
 
-def refit_box(assignment: Assignment, frame_index: int, box, class_name: str | None = None) -> list[float]:
-    """Re-fit a box the annotator moved to the points it holds (footprint, heading and height).
-    The engine's fit is one-click's assist: it needs the ``oneclick`` feature."""
+def refit_box(assignment: Assignment, frame_index: int, box, class_name: str | None = None) -> dict:
+    """Re-fit a box the annotator moved to the points it holds (footprint, heading and height),
+    kept only where it fits the object's points better than the box as it was
+    (``sane.oneclick.refit_keep_better``): {box, kept ("refit" | "original"), reason, refit,
+    points: {total, original, refit}}. The engine's fit is one-click's assist: it needs the
+    ``oneclick`` feature."""
     require_feature(assignment, "oneclick", "Re-fit (the engine's fit, part of one-click)")
     frame = frame_in_range(assignment, frame_index)
     hint = clean_geometry(box)
     ctx = frame_context(frame)
-    fitted = fit_box_to_points(ctx.points[:, :3], hint_box=hint, ground=ctx.ground, class_name=class_name,
-                               params=oneclick_params(assignment), visibility=ctx.range_image)
-    return [float(v) for v in clean_geometry(fitted)]
+    res = refit_keep_better(ctx.points[:, :3], hint, ctx.ground, class_name=class_name,
+                            params=oneclick_params(assignment), visibility=ctx.range_image)
+    out = res.to_dict()
+    out["box"] = [float(v) for v in clean_geometry(res.box)]  # the re-fit is unchecked: shown, never stored
+    return out
 
 
 def estimate_box_height(assignment: Assignment, frame_index: int, box) -> list[float]:
@@ -225,11 +229,9 @@ def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], me
         common = dict(time_prev=_frame_time(src, params.dt), time_next=_frame_time(dst, params.dt))
         pose_prev = src.pose_array() if poses else None
         pose_next = dst.pose_array() if poses else None
-        if method == "motion":
-            out = motion_only(prev, hist, pose_prev, pose_next, params, **common)
-        else:
-            out = track_next_frame(prev, hist, frame_points(dst), pose_prev, pose_next, params, method="guided",
-                                   obstacles=obst if obst.shape[0] else None, **common)
+        # motion reads the points too: a carried box's top rises to its roof points (never copy)
+        out = track_next_frame(prev, hist, frame_points(dst), pose_prev, pose_next, params, method=method,
+                               obstacles=obst if obst.shape[0] else None, **common)
     result = [{"track_id": t, "box": [float(v) for v in clean_geometry(b)]} for t, b in zip(track_ids, out)]
     ms = round((time.perf_counter() - started) * 1000.0, 2)
     name = "forward" if step > 0 else "backward"

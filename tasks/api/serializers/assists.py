@@ -44,6 +44,22 @@ class BoxGeometryResponseSerializer(serializers.Serializer):
     box = seven()
 
 
+class RefitPointsSerializer(serializers.Serializer):
+    total = serializers.IntegerField(help_text="the object's points: within 0.3 m of either box, above the ground")
+    original = serializers.IntegerField(help_text="how many of them the box as it was holds")
+    refit = serializers.IntegerField(help_text="how many of them the re-fitted box holds")
+
+
+class RefitResponseSerializer(serializers.Serializer):
+    box = seven()  # the better fit of the object's points: the re-fit or the box as it was
+    kept = serializers.ChoiceField(choices=["refit", "original"],
+                                   help_text="which one: the re-fit only when it holds more of the object's points, "
+                                             "or as many in a box at least 10 % smaller")
+    reason = serializers.CharField(help_text="why, in a sentence a worker can read")
+    refit = seven()  # the re-fitted box, kept or not
+    points = RefitPointsSerializer()
+
+
 class TrackBoxSerializer(StrictFieldsMixin, serializers.Serializer):
     track_id = StrictIntegerField()
     box = seven()

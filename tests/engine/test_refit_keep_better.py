@@ -1,0 +1,154 @@
+"""The re-fit (G) never leaves a box fitting its points worse than before: the better of the re-fit
+and the box as it was, judged on the object's points alone (``sane.oneclick.compare``), and a
+short box over points with no faces (a person) keeps its heading and size."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sane.boxes import points_in_box
+from sane.errors import InputError
+from sane.oneclick import OneClickParams, better_fit, fit_box_to_points, refit_keep_better
+
+GROUND = -1.7
+
+
+def _car_points(centre=(15.0, 3.0), yaw=0.4, size=(4.2, 1.8), height=1.5, n=1500, seed=0):
+    """A car's scan: points filling its box (a solid body seen from everywhere), on flat ground."""
+    rng = np.random.default_rng(seed)
+    local = np.column_stack([rng.uniform(-size[0] / 2, size[0] / 2, n), rng.uniform(-size[1] / 2, size[1] / 2, n)])
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = local @ np.array([[c, s], [-s, c]]) + centre
+    z = rng.uniform(GROUND + 0.3, GROUND + height, n)
+    return np.column_stack([xy, z]), np.array([*centre, GROUND + height / 2, *size, height, yaw])
+
+
+def _person_points(centre=(8.0, -2.0), n=300, seed=1):
+    """A person: a round column of points 0.5 m across, 1.75 m tall."""
+    rng = np.random.default_rng(seed)
+    r, a = 0.25 * np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * np.pi, n)
+    z = rng.uniform(GROUND + 0.3, GROUND + 1.75, n)
+    return np.column_stack([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), z])
+
+
+def test_better_fit_prefers_the_box_that_holds_more_of_the_points():
+    pts, truth = _car_points()
+    shifted = truth.copy()
+    shifted[0] += 1.2  # a third of the car sticks out
+    choice = better_fit(pts, shifted, truth, GROUND_MODEL)
+    assert choice.kept == "after" and np.allclose(choice.box, truth)
+    assert choice.held_after > choice.held_before and choice.total >= choice.held_after
+    back = better_fit(pts, truth, shifted, GROUND_MODEL)  # the other way round: the truth stays
+    assert back.kept == "before" and np.allclose(back.box, truth) and "fewer" in back.reason
+
+
+def test_at_equal_coverage_the_tighter_box_wins_and_a_tie_keeps_the_box_as_it_was():
+    pts, truth = _car_points()
+    loose = truth.copy()
+    loose[3:6] *= 1.3  # holds every point too, in twice the volume
+    assert better_fit(pts, loose, truth, GROUND_MODEL).kept == "after"
+    assert better_fit(pts, truth, loose, GROUND_MODEL).kept == "before"
+    nudged = truth.copy()
+    nudged[3] *= 1.02  # as many points, barely larger: nothing to gain, the box as it was
+    choice = better_fit(pts, truth, nudged, GROUND_MODEL)
+    assert choice.kept == "before" and np.allclose(choice.box, truth)
+
+
+def test_one_stray_point_decides_nothing():
+    pts, truth = _car_points(n=60)
+    stray = np.array([[truth[0] + 2.3 * np.cos(truth[6]), truth[1] + 2.3 * np.sin(truth[6]), GROUND + 1.0]])
+    grown = truth.copy()
+    grown[3] += 0.5  # reaches the stray point, 12 % more volume: one more point is a tie
+    grown[0] += 0.25 * np.cos(truth[6])
+    grown[1] += 0.25 * np.sin(truth[6])
+    with_stray = np.vstack([pts, stray])
+    choice = better_fit(with_stray, truth, grown, GROUND_MODEL)
+    assert choice.held_after == choice.held_before + 1
+    assert choice.kept == "before"
+
+
+def test_points_on_the_ground_are_not_the_object():
+    pts, truth = _car_points()
+    rng = np.random.default_rng(3)
+    ground = np.column_stack([rng.uniform(5, 25, 4000), rng.uniform(-7, 13, 4000), np.full(4000, GROUND + 0.02)])
+    flat = truth.copy()
+    flat[5] += 0.4  # its bottom 0.2 m under the ground, where the ground points are
+    flat[2] -= 0.2
+    choice = better_fit(np.vstack([pts, ground]), flat, truth, GROUND_MODEL)
+    assert choice.total == pts.shape[0]  # the ground points were left out
+    assert choice.kept == "after"  # as many object points, in a tighter box
+
+
+def test_refit_keeps_the_original_when_the_refit_holds_fewer_points(monkeypatch):
+    pts, truth = _car_points()
+    import sane.oneclick.refit as refit
+
+    wrong = truth.copy()
+    wrong[6] += 0.6  # a re-fit that turned the box off the car
+    monkeypatch.setattr(refit, "fit_box_to_points", lambda *a, **k: wrong.copy())
+    res = refit_keep_better(pts, truth, GROUND)
+    assert res.kept == "original" and np.allclose(res.box, truth)
+    assert np.allclose(res.refit, wrong) and res.held_refit < res.held_original
+    d = res.to_dict()
+    assert d["kept"] == "original" and d["points"] == {"total": res.total, "original": res.held_original,
+                                                       "refit": res.held_refit}
+    assert "fewer" in d["reason"]
+
+
+def test_refit_of_a_sloppy_car_box_is_kept():
+    pts, truth = _car_points()
+    sloppy = truth + np.array([0.5, -0.4, 0.3, 0.8, 0.5, 0.6, 0.0])
+    res = refit_keep_better(pts, sloppy, GROUND)
+    assert res.kept == "refit"
+    assert points_in_box(pts, res.box).sum() >= points_in_box(pts, sloppy).sum()
+    assert np.prod(res.box[3:6]) < np.prod(sloppy[3:6])
+
+
+def test_a_person_keeps_its_heading_and_size_and_moves_onto_its_points():
+    pts = _person_points()
+    box = np.array([8.25, -1.85, GROUND + 0.8, 0.9, 0.55, 1.6, 0.7])  # 0.3 m off, too low
+    out = fit_box_to_points(pts, box, ground=GROUND)
+    assert out[6] == pytest.approx(box[6]) and np.allclose(out[3:5], box[3:5])  # no faces: heading, size kept
+    centre = pts[:, :2].mean(axis=0)
+    assert np.hypot(*(out[:2] - centre)) < 0.08  # just behind the points' mean (person_centre_behind)
+    assert out[2] - out[5] / 2 == pytest.approx(GROUND, abs=1e-6)
+    assert out[2] + out[5] / 2 == pytest.approx(pts[:, 2].max(), abs=1e-6)
+    res = refit_keep_better(pts, box, GROUND)
+    assert res.kept == "refit" and res.held_refit > res.held_original
+    # off: the rectangle fit takes its heading from the points (a round body: any heading)
+    free = fit_box_to_points(pts, box, ground=GROUND, params=OneClickParams(refit_faceless_length=0))
+    assert abs(np.sin(free[6] - box[6])) > 0.3
+
+
+def test_a_neighbour_beside_a_person_does_not_pull_the_box_off_it():
+    person = _person_points((8.0, -2.0))
+    other = _person_points((8.0, -2.75), seed=2)  # a second person 0.75 m away, in the margin
+    box = np.array([8.0, -2.0, GROUND + 0.9, 0.8, 0.6, 1.8, 0.0])
+    out = fit_box_to_points(np.vstack([person, other]), box, ground=GROUND)
+    assert np.hypot(*(out[:2] - person[:, :2].mean(axis=0))) < 0.1
+
+
+def test_a_long_box_is_no_person_even_over_few_points():
+    pts, truth = _car_points(n=200)
+    short = truth.copy()
+    short[3] = 2.0  # a car's box drawn too short: the points spread beyond it, so it is fitted
+    out = fit_box_to_points(pts, short, ground=GROUND)
+    assert out[3] > 2.4  # grown to the points its margin reaches (a faceless re-fit keeps the size)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(InputError):
+        refit_keep_better(np.zeros((5, 2)), np.zeros(7), GROUND)
+    with pytest.raises(InputError):
+        better_fit(np.zeros((5, 3)), np.zeros(6), np.zeros(7))
+
+
+class _Flat:
+    """A flat ground at GROUND with the one method ``better_fit`` asks of a ground model."""
+
+    def height_above(self, points):
+        return np.asarray(points)[:, 2] - GROUND
+
+
+GROUND_MODEL = _Flat()
