@@ -17,7 +17,9 @@ one frame interact: backtracking keeps them apart). The steps of ``method="guide
    heading is turned by pi (a vehicle drives forwards).
 
 Sizes: a rigid object keeps exactly the size it was given (``TrackingParams.rigid_size``), or the
-``sizes`` the caller passes (e.g. the track's size from ``sane.tracking.size.track_size``).
+``sizes`` the caller passes (e.g. the track's size from ``sane.tracking.size.track_size``); its
+height grows where the points of the next frame show more of it (``sane.tracking.height``: motion
+and guided, bottom kept, never lower).
 
 Locked boxes: ``locked[i]`` True means ``prev_boxes[i]`` is already final for the next frame (the
 annotator finalised it there, in the next frame's LiDAR frame). It is returned exactly as given
@@ -36,6 +38,7 @@ from sane.errors import InputError
 from sane.iou import boxes_overlap
 from sane.tracking.backtrack import backtrack
 from sane.tracking.heading import fit_heading, travel_heading
+from sane.tracking.height import follow_top
 from sane.tracking.motion import Prediction, predict_tracks
 from sane.tracking.params import TrackingParams
 from sane.tracking.pointgrid import GRID_MIN_BOXES, PointGrid
@@ -139,7 +142,8 @@ def track_next_frame(
     prev_boxes, pose_prev and time_prev. points_next: (N, >=3) points of frame t+1. Poses are
     world_from_lidar (4x4) or None (the motion model then runs in the sensor frame).
     method: "copy" (boxes unchanged), "motion" (motion model alone) or "guided" (motion model,
-    greedy search, backtracking, heading fit, refinement, blend; see the module docstring).
+    greedy search, backtracking, heading fit, refinement, blend; see the module docstring); with
+    both of the latter a box's top rises to its points where they reach above it.
     locked: (M,) bool mask or indices of boxes already final in the next frame (returned
     unchanged, block the others). obstacles: (L, 7) more final boxes of the next frame that block
     but are not returned. prev_std: position std of
@@ -181,13 +185,15 @@ def track_next_frame(
         pred.boxes[:, 3:6] = prev[:, 3:6]
     pred.boxes[lock] = exact[lock]
     if method == "motion":
+        out, _ = follow_top(_points(points_next), pred.boxes, params, mask=~lock)
         if not return_info:
-            return pred.boxes.copy()
-        return pred.boxes.copy(), _copy_info(pred.boxes, points_next, method, params, pred)
+            return out
+        return out, _copy_info(out, points_next, method, params, pred)
     fixed = [exact[lock]]
     if obstacles is not None:
         fixed.append(as_boxes(obstacles, name="obstacles"))
     out, info = guide_boxes(pred, points_next, params, lock=lock, fixed=np.vstack(fixed))
+    out, _ = follow_top(_points(points_next), out, params, mask=~lock)
     return (out, info) if return_info else out
 
 

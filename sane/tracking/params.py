@@ -145,6 +145,20 @@ class TrackingParams:
     """Carried boxes keep exactly the size they were given (a rigid object does not change size);
     off: the filter's running estimate."""
 
+    height_follows_points: bool = True
+    """A carried box's top rises to its points when they reach above it (``sane.tracking.height``;
+    motion and guided, never copy; only up: a frame that shows less of an object says nothing of
+    its height). Off: the height is exactly the one given."""
+    height_gap: float = 0.3
+    """A vertical gap wider than this (m) between points over the footprint ends the object's body
+    (the roof and a branch above it are apart) ..."""
+    height_gap_per_metre: float = 0.0105
+    """... or wider than this times the range (m per metre; scan lines lie 0.007 m per metre apart)."""
+    height_max_rise: float = 0.5
+    """The top rises by at most this (m) on one frame: a box much too low is the worker's to fix."""
+    height_tolerance: float = 0.02
+    """A rise smaller than this (m) is no rise (the points' own jitter)."""
+
     # --- carry to the end (sane.tracking.carry) ---------------------------------------------
     stop_min_points: int = 10
     """Fewer points than this in a carried box: the object has left (or is hidden) and the carry
@@ -169,6 +183,7 @@ class TrackingParams:
             "heading_min_points", "heading_min_elongation", "heading_min_length", "heading_min_contrast",
             "heading_min_speed", "heading_travel_std", "heading_min_chord", "stop_min_points",
             "stop_max_range", "stop_count_ratio", "stop_max_shift", "interpolation_search_std",
+            "height_gap", "height_gap_per_metre", "height_max_rise", "height_tolerance",
         )
         for name in non_negative:
             if float(getattr(self, name)) < 0:
