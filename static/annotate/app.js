@@ -40,6 +40,14 @@ import { TrackTools } from "./tracks.js";
 import { $, bindOverlays, openHelp, toast } from "./ui.js";
 import { Viewer } from "./viewer.js";
 
+// Why a closed assignment opens read-only, in the worker's words (the API's status).
+export function closedReason(status) {
+  if (["submitted", "approved", "rejected"].includes(status)) {
+    return `This assignment is submitted${status === "submitted" ? "" : ` and ${status}`}: its boxes can be looked at, not changed, and there is nothing left to submit.`;
+  }
+  return `This assignment is ${String(status).replace("_", " ")}: its boxes can be looked at, not changed.`;
+}
+
 export class App {
   constructor(cfg) {
     this.cfg = cfg;
@@ -99,7 +107,7 @@ export class App {
     this.store.load(boxes);
     this.replayQueue();
     this.history.restore(this.store); // undo reaches back past a reload, unless the boxes changed elsewhere
-    if (!this.info.writable) this.session.setReadOnly(`This assignment is ${this.info.status.replace("_", " ")}: you can look, not change.`);
+    if (!this.info.writable) this.session.setReadOnly(closedReason(this.info.status));
     this.settingsPanel.apply();
     this.sidebar.build();
     this.frames.buildChips();
@@ -260,11 +268,12 @@ export class App {
     this.proposals.render();
     this.camera.render(boxes, sel);
     this.showHints(!!sel);
-    $("btn-undo").disabled = !this.history.canUndo();
-    $("btn-redo").disabled = !this.history.canRedo();
+    $("btn-undo").disabled = this.readOnly || !this.history.canUndo();
+    $("btn-redo").disabled = this.readOnly || !this.history.canRedo();
   }
 
   setMode(mode) {
+    if (mode !== "select" && this.readOnly) { toast(this.readOnlyReason || "Read-only."); return; }
     if (mode === "oneclick" && !this.features.has("oneclick")) { toast("One-click is not part of this task: draw boxes with B."); return; }
     this.mode = mode;
     for (const b of document.querySelectorAll("[data-mode]")) b.classList.toggle("active", b.dataset.mode === mode);
@@ -275,7 +284,7 @@ export class App {
 
   showHints(hasSelection) {
     const proposals = { shown: this.proposals.visible().length, highlighted: !!this.proposals.current() };
-    const text = hintLine(this.mode, hasSelection, this.features, this.joinLabel(), proposals);
+    const text = hintLine(this.mode, hasSelection, this.features, this.joinLabel(), proposals, this.readOnly);
     $("hint-line").textContent = text;
     $("hint-line").title = text;
   }

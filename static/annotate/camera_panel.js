@@ -60,11 +60,9 @@ export class CameraDock {
     const app = this.app, cams = this.images();
     const shown = cams.length > 0 && app.frame !== undefined;
     this.el.hidden = !shown;
-    const space = () => document.documentElement.style.setProperty("--camera-space", `${shown ? this.el.offsetHeight : 0}px`);
-    if (!shown) { this.panel.setCamera(null); space(); return; }
+    if (!shown) { this.panel.setCamera(null); return; }
     this.el.classList.toggle("collapsed", this.hidden);
     if (this.el.style.getPropertyValue("--camera-h") === "") this.setHeight(this.defaultHeight(cams[0]));
-    space(); // the toasts stand above the image
     const selUid = this.sel ? this.sel.uid : null;
     if (app.frame !== this.frame || selUid !== this.selected) {
       if (selUid !== this.selected || !cams.some((c) => c.camera === this.cameraName)) {
@@ -174,7 +172,6 @@ export class CameraDock {
     const tool = $("tool").getBoundingClientRect().height || window.innerHeight;
     const h = Math.round(Math.max(MIN_PX, Math.min(tool * 0.6, px)));
     this.el.style.setProperty("--camera-h", `${h}px`);
-    if (!this.hidden) document.documentElement.style.setProperty("--camera-space", `${h}px`);
     return h;
   }
 

@@ -84,11 +84,12 @@ export class Frames {
   async next() {
     const app = this.app;
     if (app.frame >= this.info.frame_end) {
-      toast(this.unvisited().length ? "This is the last frame; some frames are not visited yet." : "Last frame. Submit when you are done (Ctrl+Enter).");
+      toast(app.readOnly ? "This is the last frame." : this.unvisited().length ? "This is the last frame; some frames are not visited yet."
+        : "Last frame. Submit when you are done (Ctrl+Enter).");
       return;
     }
     const from = app.frame, to = from + 1;
-    if (app.writable()) {
+    if (!app.readOnly) { // read-only: only look at the next frame
       const here = app.store.live(from), there = app.store.live(to);
       const have = new Set(there.map((b) => b.track_id));
       const carry = here.filter((b) => !have.has(b.track_id));
@@ -102,7 +103,7 @@ export class Frames {
     const app = this.app;
     if (app.frame <= this.info.frame_start) { toast("This is the first frame."); return; }
     const from = app.frame, to = from - 1;
-    if (app.writable()) {
+    if (!app.readOnly) {
       const here = app.store.live(from), there = app.store.live(to);
       const have = new Set(there.map((b) => b.track_id));
       const carry = here.filter((b) => !have.has(b.track_id));

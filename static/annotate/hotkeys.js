@@ -20,7 +20,7 @@ export const HOTKEYS = [
   { group: "Edit", keys: ["Shift+W", "Shift+S"], action: "resize", text: "Longer / shorter" },
   { group: "Edit", keys: ["Shift+D", "Shift+A"], action: "resize", text: "Wider / narrower" },
   { group: "Edit", keys: ["Shift+R", "Shift+F"], action: "resize", text: "Taller / lower" },
-  { group: "Edit", keys: ["G"], action: "refit", feature: "oneclick", text: "Re-fit the box to the points it holds" },
+  { group: "Edit", keys: ["G"], action: "refit", feature: "oneclick", text: "Re-fit the box to the points it holds (kept only where it fits them better; the message says which)" },
   { group: "Edit", keys: ["H"], action: "height", feature: "oneclick", text: "Estimate the height (bottom on the ground)" },
   { group: "Edit", keys: ["1 … 8"], action: "setClass", text: "Set the class (numbers shown in the sidebar)" },
   { group: "Edit", keys: ["I"], action: "editTrack", text: "Edit the track id" },
@@ -44,7 +44,7 @@ export const HOTKEYS = [
   { group: "View", keys: ["Shift+I"], action: "cameraPanel", text: "Hide / show the camera image (frames with an image; a click on it boxes the object there)" },
   { group: "View", keys: ["O"], action: "settings", text: "Settings (point size, colours, and the options of the tools this task has)" },
   { group: "View", keys: ["?"], action: "help", text: "This help" },
-  { group: "Finish", keys: ["Ctrl+Enter"], action: "submit", text: "Submit (every frame must have been visited)" },
+  { group: "Finish", keys: ["Ctrl+Enter"], action: "submit", text: "Submit (every frame must have been visited; frames left empty between frames with boxes are named first)" },
 ];
 
 // The table's entries the enabled features allow (a Set of feature names).
@@ -106,7 +106,9 @@ export function actionFor(ev) {
 // A short line of the keys that matter right now, always on screen (only enabled actions); it wraps
 // to a second line where the views are narrow, and the help (?) lists every key.
 // join: the track a one-click joins now ("Car #3"), or null. proposals: {shown, highlighted}.
-export function hintLine(mode, hasSelection, features, join = null, proposals = { shown: 0, highlighted: false }) {
+// readOnly: nothing can change, so only the keys that look.
+export function hintLine(mode, hasSelection, features, join = null, proposals = { shown: 0, highlighted: false }, readOnly = false) {
+  if (readOnly) return ["Read-only: look, do not change", "click a box to select", "Z zoom", "→/← frame", "? all keys"].join(" · ");
   const oneclick = features.has("oneclick");
   const parts = [];
   if (mode === "oneclick") parts.push(`Click an object's points → box${join ? ` (joins ${join})` : ""}`, "Esc leave");

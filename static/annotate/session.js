@@ -68,15 +68,25 @@ export class Session {
     }
   }
 
+  // Read-only (submitted, closed, refused, or open in another tab): the banner says so and why, the
+  // controls that change boxes are disabled, the empty list and the hint line stop inviting edits,
+  // and every editing key answers with the reason (app.writable).
   setReadOnly(reason) {
     const app = this.app;
     app.readOnly = true;
     app.readOnlyReason = reason;
     const banner = $("banner");
-    banner.textContent = reason;
+    banner.textContent = "";
+    banner.append(Object.assign(document.createElement("b"), { textContent: "Read-only." }), " ", reason);
     banner.hidden = false;
     this.showSaveStatus(app.sync.status());
     document.body.classList.add("read-only");
+    for (const id of ["btn-submit", "btn-undo", "btn-redo", "btn-carry-start", "btn-carry-end", "btn-accept-all"]) $(id).disabled = true;
+    $("btn-submit").title = reason;
+    for (const b of document.querySelectorAll("[data-mode]")) b.disabled = b.dataset.mode !== "select";
+    $("object-empty").textContent = "No boxes on this frame. The assignment is read-only: nothing can be added.";
+    if (app.mode && app.mode !== "select") app.setMode("select");
+    app.refresh();
   }
 
   // A second tab of the same assignment takes over; this one pauses (one writer at a time).

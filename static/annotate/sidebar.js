@@ -89,7 +89,7 @@ export class Sidebar {
     $("btn-lock").textContent = sel.locked ? "Unlock " : "Lock ";
     $("btn-lock").appendChild(Object.assign(document.createElement("kbd"), { textContent: "L" }));
     for (const id of ["btn-refit", "btn-height", "btn-delete", "sel-class", "sel-track"]) $(id).disabled = sel.locked || this.app.readOnly;
-    for (const id of ["btn-size-track", "btn-best-size", "btn-interpolate", "btn-confirm"]) $(id).disabled = this.app.readOnly;
+    for (const id of ["btn-size-track", "btn-best-size", "btn-interpolate", "btn-confirm", "btn-lock"]) $(id).disabled = this.app.readOnly;
   }
 
   // The selected box's track: its frames, and which of them are interpolated (dashed, to be checked).

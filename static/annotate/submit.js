@@ -1,9 +1,21 @@
-// Submitting (Ctrl+Enter): every frame visited and every change saved first; then what the crowd
-// side answers (workers.actions.submission): a completion code to show, a marketplace to post to
-// (MTurk's externalSubmit) or a page to continue to.
+// Submitting (Ctrl+Enter): every frame visited and every change saved first; frames left empty
+// between frames with boxes are named (an object missed in the middle of its track?), with a way
+// to each and "Submit anyway"; then what the crowd side answers (workers.actions.submission): a
+// completion code to show, a marketplace to post to (MTurk's externalSubmit) or a page to continue to.
 
 import { ApiError, NetworkError } from "../common/api.js";
-import { $, closeOverlays, openOverlay } from "./ui.js";
+import { $, closeOverlays, openOverlay, toast } from "./ui.js";
+
+const GOTO_SHOWN = 8; // frames of the warning with a button of their own
+
+// The task's frames with no box that lie between two frames with boxes (the frames before the first
+// boxed frame and after the last are not: the objects may not have come yet, or have gone).
+export function emptyBetween(frameIndices, boxedFrames) {
+  const boxed = frameIndices.filter((i) => boxedFrames.has(i));
+  if (boxed.length < 2) return [];
+  const first = boxed[0], last = boxed[boxed.length - 1];
+  return frameIndices.filter((i) => i > first && i < last && !boxedFrames.has(i));
+}
 
 export class SubmitFlow {
   constructor(app) {
@@ -17,16 +29,42 @@ export class SubmitFlow {
 
   open() {
     const app = this.app, frames = app.info.frames.length;
+    if (app.readOnly) { toast(app.readOnlyReason || "Read-only: nothing to submit."); return; }
     const missing = app.frames.unvisited();
-    const n = app.store.allLive().length;
-    const interp = app.store.allLive().filter((b) => b.interpolated).length;
-    $("submit-summary").textContent = `${n} box(es) on ${frames} frame(s). Frames visited: ${frames - missing.length} of ${frames}.`
+    const live = app.store.allLive();
+    const interp = live.filter((b) => b.interpolated).length;
+    $("submit-summary").textContent = `${live.length} box(es) on ${frames} frame(s). Frames visited: ${frames - missing.length} of ${frames}.`
       + (interp ? ` ${interp} interpolated box(es) are not checked yet (dashed): check them, or confirm them with Shift+K.` : "");
     const problem = $("submit-problem");
     problem.hidden = !missing.length;
     problem.textContent = missing.length ? `Visit frame(s) ${missing.join(", ")} first (click them in the sidebar).` : "";
-    $("submit-confirm").disabled = !!missing.length || app.readOnly;
+    const empty = emptyBetween(app.info.frames.map((f) => f.index), new Set(live.map((b) => b.frame)));
+    this.showEmptyWarning(empty);
+    const confirm = $("submit-confirm");
+    confirm.disabled = !!missing.length;
+    confirm.textContent = empty.length ? "Submit anyway" : "Submit";
+    confirm.classList.toggle("primary", !empty.length); // with a warning, the way to the first empty frame takes the focus
     openOverlay("submit");
+  }
+
+  // The warning about frames left empty between frames with boxes, with a button to each of them.
+  showEmptyWarning(empty) {
+    const el = $("submit-warning");
+    el.hidden = !empty.length;
+    el.textContent = "";
+    if (!empty.length) return;
+    const text = empty.length === 1 ? `Frame ${empty[0]} has no boxes, but frames before and after it do`
+      : `Frames ${empty.join(", ")} have no boxes, but frames before and after them do`;
+    el.append(`${text}: an object missed there? Go to ${empty.length === 1 ? "it" : "them"} and check, or submit anyway.`,
+              document.createElement("br"));
+    empty.slice(0, GOTO_SHOWN).forEach((index, k) => {
+      const b = document.createElement("button");
+      b.className = `goto${k === 0 ? " primary" : ""}`;
+      b.dataset.frame = index;
+      b.textContent = `Go to frame ${index}`;
+      b.onclick = () => { closeOverlays({ restore: false }); this.app.frames.goto(index); };
+      el.appendChild(b);
+    });
   }
 
   async confirm() {

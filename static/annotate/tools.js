@@ -114,7 +114,9 @@ export class BoxTools {
     return null;
   }
 
-  // G (kind "refit") and H (kind "height") on the selected box.
+  // G (kind "refit") and H (kind "height") on the selected box. The re-fit comes back as the better
+  // fit of the object's points of the re-fit and the box as it was (the server's "kept"), and the
+  // toast says which one and why.
   async serverFit(kind) {
     const app = this.app;
     const b = app.selected();
@@ -124,6 +126,8 @@ export class BoxTools {
     try {
       const res = await app.api.post(`frames/${b.frame}/${kind === "refit" ? "refit" : "estimate-height"}/`, { box: b.box, class_name: b.class_name });
       if (app.edit(b.uid, { box: res.box }, kind === "refit" ? "re-fit" : "estimate height")) app.action("key", b.uid, { op: kind });
+      if (kind === "refit" && res.kept === "original") toast(`Re-fit: your box is kept, ${res.reason}.`);
+      else if (kind === "refit") toast(`Re-fitted: ${res.reason}.`);
     } catch (err) {
       toast(err instanceof NetworkError ? "This needs the server (offline)." : err.message, "error");
     } finally { busy(null); }

@@ -14,13 +14,18 @@ export function busy(text) {
   if (text) el.textContent = text;
 }
 
+// One toast at a time, at the foot of the 3D view (never over the side and front views): a new one
+// replaces the one shown (so a run of "Proposal n of 7" updates in place) and each times out.
+let toastTimer = null;
+
 export function toast(text, kind = "", ms = 3500) {
-  const el = document.createElement("div");
+  const box = $("toasts");
+  let el = box.querySelector(".toast");
+  if (!el) { el = document.createElement("div"); box.appendChild(el); }
   el.className = `toast ${kind}`;
   el.textContent = text;
-  $("toasts").appendChild(el);
-  while ($("toasts").children.length > 4) $("toasts").firstChild.remove();
-  setTimeout(() => el.remove(), ms);
+  clearTimeout(toastTimer);
+  toastTimer = setTimeout(() => el.remove(), ms);
 }
 
 // The overlays are modal dialogs: opening one puts the focus on its primary button (the first
