@@ -82,18 +82,18 @@ def test_a_submitted_assignment_opens_read_only_and_says_so(chromium, live_serve
     page.keyboard.press("Escape")
     assert state(page)["readOnly"] and state(page)["frame"] == 0
 
-    # the banner says it is read-only, and why
+    # frame 0 has no boxes: the empty list does not invite drawing; there is nothing to submit
+    empty = page.locator("#object-empty")
+    assert empty.is_visible()
+    assert "press" not in empty.inner_text().lower() and "read-only" in empty.inner_text().lower()
+    assert page.locator("#btn-submit").is_disabled()
+    # the banner says it is read-only, and why; so does the hint line
     banner = page.locator("#banner")
     assert banner.is_visible()
     words = banner.inner_text().lower()
     assert "read-only" in words and "submitted" in words
-    # frame 0 has no boxes: the empty list does not invite drawing
-    empty = page.locator("#object-empty")
-    assert empty.is_visible()
-    assert "press" not in empty.inner_text().lower() and "read-only" in empty.inner_text().lower()
     assert page.locator("#hint-line").inner_text().startswith("Read-only")
-    # nothing to submit, and the buttons that make boxes are off
-    assert page.locator("#btn-submit").is_disabled()
+    # the buttons that make boxes are off
     assert page.locator("[data-mode=draw]").is_disabled()
     assert page.locator("#btn-undo").is_disabled()
     page.keyboard.press("Control+Enter")
