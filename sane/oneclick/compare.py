@@ -13,7 +13,7 @@ point within ``margin`` of either box (the margin the re-fit itself reads) and a
 
 Anything else is a tie, and a tie keeps the box as it was: the user's box is evidence too, and a
 change the points do not ask for is no improvement. Measured on KITTI object + object_extra
-(``scripts/refit_keep_better.py``): see the README's re-fit paragraph.
+(``scripts/refit_check.py``): see the README's benchmark table.
 """
 
 from __future__ import annotations
@@ -95,5 +95,6 @@ def better_fit(points, before, after, ground=None, *, margin: float = MARGIN, mi
         return choice("before", f"the re-fit would hold fewer of the object's points ({h1} of {n}, against {h0})")
     v0, v1 = float(np.prod(b0[3:6])), float(np.prod(b1[3:6]))
     if v1 <= (1.0 - tighter_by) * v0:
-        return choice("after", f"it holds as many of the points ({h1} of {n}) in a tighter box")
-    return choice("before", f"the re-fit holds no more of the points ({h1} of {n}, against {h0}) in no tighter a box")
+        return choice("after", f"it holds about as many of the points ({h1} of {n}, against {h0}) in a tighter box")
+    return choice("before", f"the re-fit holds about as many of the points ({h1} of {n}, against {h0}) "
+                            "in a box no tighter")

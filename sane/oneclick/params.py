@@ -191,6 +191,8 @@ class OneClickParams:
     and sets its height. On KITTI object + object_extra, boxes perturbed from the reference
     (``scripts/refit_check.py``): the rectangle fit took pedestrians from BEV IoU 0.64 to 0.45,
     this takes them to 0.73 (cyclists 0.35 to 0.49 and 0.69). 0 turns it off."""
+    refit_faceless_width: float = 1.2
+    """... and no wider than this (m): a person or a bike, where a small car's 1.6 m front is a face."""
 
     # --- heading direction (which end is the front; see ``heading``) ----------------------------
     heading_from_shape: bool = True

@@ -95,16 +95,17 @@ FACELESS_STEPS = 10  # mean-shift steps of a faceless re-fit (it settles in 2-4)
 
 
 def _faceless(p: np.ndarray, hint: np.ndarray, prm: OneClickParams) -> bool:
-    """Whether a box and the points around it are too short to show faces (a person, a rider):
-    the box's length and the points' spread along their own axes both under
-    ``refit_faceless_length``."""
-    limit = prm.refit_faceless_length
-    if limit <= 0 or max(hint[3], hint[4]) >= limit:
+    """Whether a box and the points around it are too small to show faces (a person, a rider):
+    the box's and the points' extents along their own axes all under ``refit_faceless_length``
+    (the longer side) and ``refit_faceless_width`` (the shorter one; a car's front is a face)."""
+    if prm.refit_faceless_length <= 0:
         return False
     q = p[:, :2] - p[:, :2].mean(axis=0)
     _, axes = np.linalg.eigh(q.T @ q)
     spread = q @ axes
-    return float(np.max(spread.max(axis=0) - spread.min(axis=0))) < limit
+    seen = np.sort(spread.max(axis=0) - spread.min(axis=0))
+    size = np.sort(hint[3:5])
+    return bool(max(size[1], seen[1]) < prm.refit_faceless_length and max(size[0], seen[0]) < prm.refit_faceless_width)
 
 
 def _centre_faceless(p: np.ndarray, hint: np.ndarray, ground_model, prm: OneClickParams) -> np.ndarray:

@@ -36,7 +36,7 @@ export class Proposals {
   // nearest few first.
   visible() {
     const app = this.app;
-    if (!app.settings.show_proposals || !app.features.has("proposals")) return [];
+    if (!app.settings.show_proposals || !app.features.has("proposals") || app.readOnly) return []; // read-only: nothing to accept
     const list = this.byFrame.get(app.frame) || [];
     const boxes = app.store.live(app.frame);
     const minScore = app.settings.show_unlikely_proposals ? 0 : (app.info.proposal_min_score ?? 0);
@@ -82,7 +82,7 @@ export class Proposals {
     const list = this.visible();
     if (this.highlighted && !list.some((p) => p.id === this.highlighted)) this.highlighted = null;
     app.viewer.setProposals(list, this.highlighted);
-    $("proposal-panel").hidden = !app.features.has("proposals") || !app.settings.show_proposals;
+    $("proposal-panel").hidden = !app.features.has("proposals") || !app.settings.show_proposals || app.readOnly;
     $("proposal-count").textContent = list.length ? `(${list.length})` : "(none on this frame)";
     $("btn-accept-all").disabled = !list.length;
     $("btn-next-proposal").disabled = !list.length;

@@ -137,6 +137,14 @@ def test_a_long_box_is_no_person_even_over_few_points():
     assert out[3] > 2.4  # grown to the points its margin reaches (a faceless re-fit keeps the size)
 
 
+def test_a_small_car_is_no_person():
+    pts, truth = _car_points(size=(2.4, 1.7))  # under 2.5 m long, but as wide as a car: its front is a face
+    turned = truth.copy()
+    turned[6] += 0.35
+    out = fit_box_to_points(pts, turned, ground=GROUND)
+    assert abs(np.sin(out[6] - truth[6])) < 0.1  # the heading comes from the points, not the hint
+
+
 def test_bad_input_is_refused():
     with pytest.raises(InputError):
         refit_keep_better(np.zeros((5, 2)), np.zeros(7), GROUND)
