@@ -79,7 +79,7 @@ def test_backward_history_is_the_later_frames_latest_first(scene):
     times = [o.time for o in forward[0]]
     assert len(times) == 2 and times == sorted(times)  # forward from frame 4: frames 2, 3, oldest first
     # the engine gets that history
-    with mock.patch("tasks.actions.annotation.engine.motion_only", wraps=act.engine.motion_only) as spy:
+    with mock.patch("tasks.actions.annotation.engine.track_next_frame", wraps=act.engine.track_next_frame) as spy:
         res = c.post(api(a, "frames/1/track/"), {"method": "motion", "direction": "backward",
                                                  "boxes": [{"track_id": 5, "box": reference_box(scene, ref.track_id, 1)
                                                             .as_array().tolist()}]}, format="json")
@@ -87,6 +87,7 @@ def test_backward_history_is_the_later_frames_latest_first(scene):
     given = spy.call_args.args[1][0]
     assert [o.time for o in given] == [o.time for o in hist[0]]
     assert spy.call_args.kwargs["time_next"] < spy.call_args.kwargs["time_prev"]
+    assert spy.call_args.kwargs["method"] == "motion"  # the motion model (it reads the points for the height)
     # the motion model, knowing the motion, lands near the reference on frame 0
     assert bev_iou(np.array(res.json()["boxes"][0]["box"]), reference_box(scene, ref.track_id, 0).as_array()) >= 0.5
 
