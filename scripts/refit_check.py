@@ -10,7 +10,8 @@ Prints one JSON object: per start kind (``perturbed``, ``oneclick``) and group (
 ``Pedestrian``, ``Cyclist``), the mean BEV IoU to the reference of the start box, the bare re-fit
 and the kept box, and how often the re-fit was kept.
 
-    python scripts/refit_check.py --data ../shared/data/kitti/object --data ../shared/data/kitti/object_extra
+    python scripts/refit_check.py --data ../shared/data/kitti/object --data ../shared/data/kitti/object_extra \
+        --data ../shared/data/nuscenes --data ../shared/data/aimotive/highway_night
 """
 
 from __future__ import annotations

@@ -1,19 +1,25 @@
 """Which of two boxes fits an object's points better, with no reference box to ask.
 
 The UI's re-fit (``G``) must never leave a box fitting its points worse than before, so the
-re-fitted box and the box as it was are judged on the same evidence: the *object's points*, every
-point within ``margin`` of either box (the margin the re-fit itself reads) and at least
-``min_height`` above the ground. Two quantities, in this order:
+re-fitted box and the box as it was are judged on what the scanner saw of the object: its points
+(every point within ``margin`` of either box, at least ``min_height`` above the ground), the
+empty space in front of them, and their top. In this order:
 
-1. **coverage**: how many of those points the box holds (in 3D: a top below the roof leaves the
-   roof points out). Counts that differ by at most ``max(1 point, tie_share of the points)`` are a
-   tie: one stray point or a scan line's jitter decides nothing.
-2. **tightness**: at equal coverage the smaller box fits better, when it is at least
-   ``tighter_by`` smaller in volume (less empty space around the same points).
+1. **coverage**, as a paired comparison: only the points one box holds and the other does not
+   tell them apart. Were both boxes equally good, those points would fall to either side like a
+   fair coin, so the box that holds more of them wins only by more than ``sigmas`` standard
+   deviations of that coin (``sigmas * sqrt(n)`` for n such points, at least one point): a
+   couple of points more on a far car, or one stray return, decides nothing. First in the
+   footprint (bird's-eye view, where both fits work), then in 3D (a top below the roof).
+2. **free space**: a box that reaches toward the sensor past its points by more than
+   ``gap_tolerance`` beyond the other's (``sane.freespace``) claims space the beams went through.
+3. **height**: at equal coverage and front gap, the box at least ``tighter_by`` smaller in
+   volume wins, unless its footprint is more than ``tighter_by`` smaller: a lower top over the
+   same points is tighter, but a smaller footprint over the same points only cuts away the sides
+   the scanner did not see (a far car's points show a face, not its length).
 
-Anything else is a tie, and a tie keeps the box as it was: the user's box is evidence too, and a
-change the points do not ask for is no improvement. Measured on KITTI object + object_extra
-(``scripts/refit_check.py``): see the README's benchmark table.
+Anything else is a tie, and a tie keeps the box as it was: the user's box is evidence too.
+Measured with ``scripts/refit_check.py`` on every real folder (README, "Re-fit").
 """
 
 from __future__ import annotations
@@ -24,11 +30,13 @@ import numpy as np
 
 from sane.boxes import as_boxes, to_box_frame
 from sane.errors import InputError
+from sane.freespace import front_gap
 
 MARGIN = 0.3  # metres around either box whose points are the object's (the re-fit's own margin)
 MIN_HEIGHT = 0.15  # metres above the ground a point must stand (the re-fit's half of one-click's 0.3)
-TIE_SHARE = 0.01  # counts this close (as a share of the object's points, at least one point) are a tie
-TIGHTER_BY = 0.1  # at equal coverage, a box this much smaller in volume fits tighter
+SIGMAS = 2.0  # a coverage difference counts beyond this many standard deviations of a fair split
+GAP_TOLERANCE = 0.5  # metres of front gap over the other box's that count (the tracker's tolerance)
+TIGHTER_BY = 0.1  # at equal coverage, a box this much smaller in volume (footprint no more) is tighter
 
 
 @dataclass
@@ -53,11 +61,18 @@ def _near(points: np.ndarray, boxes: np.ndarray, margin: float) -> np.ndarray:
     return keep
 
 
+def _inside(points: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(footprint mask, 3D mask) of the (N, 3) points the (7,) box holds (faces count as inside)."""
+    local = np.abs(to_box_frame(points, box))
+    foot = np.all(local[:, :2] <= box[3:5] / 2.0, axis=1)
+    return foot, foot & (local[:, 2] <= box[5] / 2.0)
+
+
 def held(points: np.ndarray, box: np.ndarray) -> int:
-    """How many of the (N, 3) points the (7,) box holds (its faces count as inside)."""
+    """How many of the (N, 3) points the (7,) box holds in 3D."""
     if points.shape[0] == 0:
         return 0
-    return int(np.all(np.abs(to_box_frame(points, box)) <= box[3:6] / 2.0, axis=1).sum())
+    return int(_inside(points, box)[1].sum())
 
 
 def object_points(points, boxes, ground=None, margin: float = MARGIN, min_height: float = MIN_HEIGHT) -> np.ndarray:
@@ -73,28 +88,51 @@ def object_points(points, boxes, ground=None, margin: float = MARGIN, min_height
     return p
 
 
+def _paired(only_before: int, only_after: int, sigmas: float) -> int:
+    """+1 when the after box holds clearly more of the points only one box holds, -1 when the
+    before box does, 0 for a tie (see the module docstring, step 1)."""
+    margin = max(1.0, sigmas * float(np.sqrt(only_before + only_after)))
+    diff = only_after - only_before
+    return 1 if diff > margin else -1 if -diff > margin else 0
+
+
 def better_fit(points, before, after, ground=None, *, margin: float = MARGIN, min_height: float = MIN_HEIGHT,
-               tie_share: float = TIE_SHARE, tighter_by: float = TIGHTER_BY) -> FitChoice:
+               sigmas: float = SIGMAS, gap_tolerance: float = GAP_TOLERANCE,
+               tighter_by: float = TIGHTER_BY) -> FitChoice:
     """The better fit of the object's points of ``before`` (the box as it was) and ``after`` (a
-    re-fit of it): coverage, then tightness, a tie keeps ``before`` (see the module docstring)."""
+    re-fit of it): coverage, free space in front, then height; a tie keeps ``before`` (see the
+    module docstring)."""
     b0 = as_boxes(before, name="before")[0]
     b1 = as_boxes(after, name="after")[0]
     pts = object_points(points, np.vstack([b0, b1]), ground, margin, min_height)
     n = int(pts.shape[0])
-    h0, h1 = held(pts, b0), held(pts, b1)
+    (f0, in0), (f1, in1) = _inside(pts, b0), _inside(pts, b1)
+    h0, h1 = int(in0.sum()), int(in1.sum())
 
     def choice(kept: str, reason: str) -> FitChoice:
         return FitChoice((b1 if kept == "after" else b0).copy(), kept, reason, n, h0, h1)
 
     if np.allclose(b0, b1, atol=1e-6):
         return choice("after", "the box already fits its points")
-    tie = max(1.0, tie_share * n)
-    if h1 > h0 + tie:
-        return choice("after", f"it holds more of the object's points ({h1} of {n}, against {h0})")
-    if h1 < h0 - tie:
-        return choice("before", f"the re-fit would hold fewer of the object's points ({h1} of {n}, against {h0})")
+    for where, m0, m1 in (("footprint", f0, f1), ("box", in0, in1)):
+        verdict = _paired(int(np.sum(m0 & ~m1)), int(np.sum(m1 & ~m0)), sigmas)
+        c0, c1 = int(m0.sum()), int(m1.sum())
+        if verdict > 0:
+            return choice("after", f"it holds more of the object's points ({c1} of {n} in its {where}, against {c0})")
+        if verdict < 0:
+            return choice("before", f"the re-fit would hold fewer of the object's points ({c1} of {n} in its "
+                                    f"{where}, against {c0})")
+    g0, g1 = front_gap(pts[f0], b0), front_gap(pts[f1], b1)
+    if g0 > g1 + gap_tolerance:
+        return choice("after", f"as many points, and it no longer reaches {g0:.1f} m toward the sensor past them")
+    if g1 > g0 + gap_tolerance:
+        return choice("before", f"the re-fit would reach {g1:.1f} m toward the sensor past the points")
     v0, v1 = float(np.prod(b0[3:6])), float(np.prod(b1[3:6]))
-    if v1 <= (1.0 - tighter_by) * v0:
+    a0, a1 = float(b0[3] * b0[4]), float(b1[3] * b1[4])
+    if v1 <= (1.0 - tighter_by) * v0 and a1 >= (1.0 - tighter_by) * a0:
         return choice("after", f"it holds about as many of the points ({h1} of {n}, against {h0}) in a tighter box")
+    if v1 <= (1.0 - tighter_by) * v0:
+        return choice("before", "the re-fit holds about as many of the points in a smaller footprint: that only "
+                                "cuts the sides the scanner did not see")
     return choice("before", f"the re-fit holds about as many of the points ({h1} of {n}, against {h0}) "
                             "in a box no tighter")

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sane.boxes import wrap_yaw
+from sane.freespace import front_gaps
 from sane.tracking.params import TrackingParams
 from sane.tracking.pointgrid import PointGrid
 
@@ -79,20 +80,6 @@ def _grid(padding: float, stride: float, max_steps: int) -> np.ndarray:
     return np.linspace(-padding, padding, 2 * n + 1)
 
 
-def _front_gap(qx, qy, hl, hw, c, s, pts, inside) -> np.ndarray:
-    """(T,) for each candidate row of ``inside`` (T, N): the smallest distance, over its points,
-    from a point to the box's outline along the line of sight toward the sensor (the origin);
-    the candidate's axes are given by the points' in-box coordinates ``qx``/``qy`` (T, N)."""
-    rng = np.maximum(np.hypot(pts[:, 0], pts[:, 1]), 1e-6)
-    ux, uy = -pts[:, 0] / rng, -pts[:, 1] / rng  # toward the sensor, in x, y
-    dl, dw = ux * c + uy * s, -ux * s + uy * c  # ... in the box's axes
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tl = np.where(np.abs(dl) > 1e-9, (np.sign(dl) * hl - qx) / dl, np.inf)
-        tw = np.where(np.abs(dw) > 1e-9, (np.sign(dw) * hw - qy) / dw, np.inf)
-    t = np.minimum(tl, tw)
-    return np.where(inside, t, np.inf).min(axis=1, initial=np.inf)
-
-
 def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws, gap_tol: float = np.inf):
     """Best candidate around ``box`` among offsets x offsets x yaws.
 
@@ -125,7 +112,7 @@ def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws, gap_t
         with np.errstate(invalid="ignore", divide="ignore"):
             dist = np.where(n_in > 0, (edge * inside).sum(axis=1) / np.maximum(n_in, 1), np.inf)
         if np.isfinite(gap_tol) and ii.size:
-            gap = _front_gap(qx[None, :] - offsets[ii][:, None], qy[None, :] - offsets[jj][:, None],
+            gap = front_gaps(qx[None, :] - offsets[ii][:, None], qy[None, :] - offsets[jj][:, None],
                              hl, hw, c, s, pts, inside)
             excess = np.round(np.maximum(np.where(np.isfinite(gap), gap, 0.0) - gap_tol, 0.0), 2)
         else:

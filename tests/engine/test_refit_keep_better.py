@@ -10,6 +10,7 @@ import pytest
 from sane.boxes import points_in_box
 from sane.errors import InputError
 from sane.oneclick import OneClickParams, better_fit, fit_box_to_points, refit_keep_better
+from sane.oneclick.compare import held
 
 GROUND = -1.7
 
@@ -160,3 +161,63 @@ class _Flat:
 
 
 GROUND_MODEL = _Flat()
+
+
+def _face_points(centre=(40.0, 0.0), n=30, seed=4):
+    """A far car's scan: its rear face only (0.4 m deep strip across 1.6 m), as a scanner sees it."""
+    rng = np.random.default_rng(seed)
+    x = centre[0] - 1.95 + rng.uniform(0.0, 0.1, n)
+    y = centre[1] + rng.uniform(-0.8, 0.8, n)
+    z = rng.uniform(GROUND + 0.4, GROUND + 1.4, n)
+    return np.column_stack([x, y, z])
+
+
+def test_a_few_more_points_on_a_far_car_are_a_coin_toss():
+    """Over a sparse face, a re-fit that holds two points more (30 against 28) is no better fit: two
+    points that only one box holds split like a fair coin. Twenty more are not."""
+    pts = _face_points(n=28)
+    pts[:, 1] *= 0.7 / 0.8  # the face within 0.7 m of the centre line ...
+    edge = np.array([[38.1, 0.78, GROUND + 1.0], [38.1, -0.78, GROUND + 1.0]])  # ... and two returns beyond
+    box = np.array([40.0, 0.0, GROUND + 0.75, 3.9, 1.5, 1.5, 0.0])
+    wider = box.copy()
+    wider[4] = 1.62
+    choice = better_fit(np.vstack([pts, edge]), box, wider, GROUND_MODEL)
+    assert (choice.held_before, choice.held_after) == (28, 30)
+    assert choice.kept == "before" and np.allclose(choice.box, box)
+    many = np.vstack([pts, np.repeat(edge, 10, axis=0)])  # twenty returns beyond the narrow box: a real face
+    assert better_fit(many, box, wider, GROUND_MODEL).kept == "after"
+
+
+def test_a_smaller_footprint_over_the_same_points_is_no_better():
+    """A far car seen by its rear face: a re-fit that shortens it to the points cuts only its unseen length."""
+    pts = _face_points(n=60)
+    box = np.array([40.0, 0.0, GROUND + 0.75, 3.9, 1.62, 1.5, 0.0])
+    short = box.copy()
+    short[3], short[0] = 1.8, 40.0 - 1.05  # as many points, half the footprint, the near face kept
+    choice = better_fit(pts, box, short, GROUND_MODEL)
+    assert choice.held_after == choice.held_before and choice.kept == "before"
+    assert "did not see" in choice.reason
+    lower = box.copy()
+    lower[5], lower[2] = 1.1, GROUND + 0.55 + 0.4  # the same footprint, a top that still holds every point
+    lower[2] = GROUND + 0.4 + 1.1 / 2
+    assert held(pts, lower) == held(pts, box)
+    assert better_fit(pts, box, lower, GROUND_MODEL).kept == "after"  # a lower top over the same points is tighter
+
+
+def test_a_box_reaching_toward_the_sensor_past_its_points_loses():
+    pts = _face_points(n=60)
+    box = np.array([40.0, 0.0, GROUND + 0.75, 3.9, 1.62, 1.5, 0.0])
+    ahead = box.copy()
+    ahead[3] += 1.6  # the same points, but 1.6 m more toward the sensor, where the beams went through
+    ahead[0] -= 0.8
+    choice = better_fit(pts, ahead, box, GROUND_MODEL)
+    assert choice.held_after == choice.held_before and choice.kept == "after" and "toward the sensor" in choice.reason
+    assert better_fit(pts, box, ahead, GROUND_MODEL).kept == "before"
+
+
+def test_many_more_points_win_whatever_the_share():
+    pts, truth = _car_points(n=400)
+    off = truth.copy()
+    off[:2] += 0.6 * np.array([np.cos(truth[6]), np.sin(truth[6])])  # 0.6 m along: ~14 % of the car left out
+    choice = better_fit(pts, off, truth, GROUND_MODEL)
+    assert choice.kept == "after" and choice.held_after - choice.held_before > 2 * np.sqrt(choice.held_after)
