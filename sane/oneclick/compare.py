@@ -13,10 +13,11 @@ empty space in front of them, and their top. In this order:
    footprint (bird's-eye view, where both fits work), then in 3D (a top below the roof).
 2. **free space**: a box that reaches toward the sensor past its points by more than
    ``gap_tolerance`` beyond the other's (``sane.freespace``) claims space the beams went through.
-3. **height**: at equal coverage and front gap, the box at least ``tighter_by`` smaller in
-   volume wins, unless its footprint is more than ``tighter_by`` smaller: a lower top over the
-   same points is tighter, but a smaller footprint over the same points only cuts away the sides
-   the scanner did not see (a far car's points show a face, not its length).
+3. **tightness**: at equal coverage and front gap, the box at least ``tighter_by`` smaller in
+   volume wins (less empty space around the same points), unless it is smaller than the class's
+   smallest usual member (``SizePrior.min_length`` / ``min_width``) where the other box is not: a
+   far car's points show a face, not its length, and a footprint shrunk to them only cuts away the
+   sides the scanner did not see.
 
 Anything else is a tie, and a tie keeps the box as it was: the user's box is evidence too.
 Measured with ``scripts/refit_check.py`` on every real folder (README, "Re-fit").
@@ -31,12 +32,13 @@ import numpy as np
 from sane.boxes import as_boxes, to_box_frame
 from sane.errors import InputError
 from sane.freespace import front_gap
+from sane.oneclick.params import SIZE_PRIORS
 
 MARGIN = 0.3  # metres around either box whose points are the object's (the re-fit's own margin)
 MIN_HEIGHT = 0.15  # metres above the ground a point must stand (the re-fit's half of one-click's 0.3)
 SIGMAS = 2.0  # a coverage difference counts beyond this many standard deviations of a fair split
 GAP_TOLERANCE = 0.5  # metres of front gap over the other box's that count (the tracker's tolerance)
-TIGHTER_BY = 0.1  # at equal coverage, a box this much smaller in volume (footprint no more) is tighter
+TIGHTER_BY = 0.1  # at equal coverage, a box this much smaller in volume is tighter
 
 
 @dataclass
@@ -96,12 +98,21 @@ def _paired(only_before: int, only_after: int, sigmas: float) -> int:
     return 1 if diff > margin else -1 if -diff > margin else 0
 
 
-def better_fit(points, before, after, ground=None, *, margin: float = MARGIN, min_height: float = MIN_HEIGHT,
-               sigmas: float = SIGMAS, gap_tolerance: float = GAP_TOLERANCE,
+def _below_class(box: np.ndarray, class_name: str | None) -> bool:
+    """Whether the box's footprint is smaller than the class's smallest usual member (unknown
+    class: never)."""
+    prior = SIZE_PRIORS.get(class_name) if class_name else None
+    if prior is None:
+        return False
+    return bool(max(box[3], box[4]) < prior.min_length or min(box[3], box[4]) < prior.min_width)
+
+
+def better_fit(points, before, after, ground=None, *, class_name: str | None = None, margin: float = MARGIN,
+               min_height: float = MIN_HEIGHT, sigmas: float = SIGMAS, gap_tolerance: float = GAP_TOLERANCE,
                tighter_by: float = TIGHTER_BY) -> FitChoice:
     """The better fit of the object's points of ``before`` (the box as it was) and ``after`` (a
-    re-fit of it): coverage, free space in front, then height; a tie keeps ``before`` (see the
-    module docstring)."""
+    re-fit of it): coverage, free space in front, then tightness for an object of ``class_name``;
+    a tie keeps ``before`` (see the module docstring)."""
     b0 = as_boxes(before, name="before")[0]
     b1 = as_boxes(after, name="after")[0]
     pts = object_points(points, np.vstack([b0, b1]), ground, margin, min_height)
@@ -128,11 +139,10 @@ def better_fit(points, before, after, ground=None, *, margin: float = MARGIN, mi
     if g1 > g0 + gap_tolerance:
         return choice("before", f"the re-fit would reach {g1:.1f} m toward the sensor past the points")
     v0, v1 = float(np.prod(b0[3:6])), float(np.prod(b1[3:6]))
-    a0, a1 = float(b0[3] * b0[4]), float(b1[3] * b1[4])
-    if v1 <= (1.0 - tighter_by) * v0 and a1 >= (1.0 - tighter_by) * a0:
-        return choice("after", f"it holds about as many of the points ({h1} of {n}, against {h0}) in a tighter box")
     if v1 <= (1.0 - tighter_by) * v0:
-        return choice("before", "the re-fit holds about as many of the points in a smaller footprint: that only "
-                                "cuts the sides the scanner did not see")
+        if _below_class(b1, class_name) and not _below_class(b0, class_name):
+            return choice("before", f"the re-fit holds about as many of the points in a box smaller than any "
+                                    f"{class_name}: that only cuts the sides the scanner did not see")
+        return choice("after", f"it holds about as many of the points ({h1} of {n}, against {h0}) in a tighter box")
     return choice("before", f"the re-fit holds about as many of the points ({h1} of {n}, against {h0}) "
                             "in a box no tighter")

@@ -204,7 +204,8 @@ def refit_keep_better(points, box, ground=None, class_name: str | None = None,
     p = _clean_points(points)
     ground_model = _ground_model(p, p[:0], original, ground)  # once, for the fit and the judgement
     fitted = fit_box_to_points(p, original, ground_model, class_name, prm, margin, visibility)
-    choice = better_fit(p, original, fitted, ground_model, margin=margin, min_height=prm.min_height_above_ground * 0.5)
+    choice = better_fit(p, original, fitted, ground_model, class_name=class_name, margin=margin,
+                        min_height=prm.min_height_above_ground * 0.5)
     kept = "refit" if choice.kept == "after" else "original"
     return Refit(choice.box, kept, choice.reason, np.asarray(fitted, dtype=np.float64).copy(), choice.total,
                  choice.held_before, choice.held_after)

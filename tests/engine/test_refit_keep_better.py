@@ -188,15 +188,17 @@ def test_a_few_more_points_on_a_far_car_are_a_coin_toss():
     assert better_fit(many, box, wider, GROUND_MODEL).kept == "after"
 
 
-def test_a_smaller_footprint_over_the_same_points_is_no_better():
-    """A far car seen by its rear face: a re-fit that shortens it to the points cuts only its unseen length."""
+def test_a_footprint_smaller_than_the_class_over_the_same_points_is_no_better():
+    """A far car seen by its rear face: a re-fit that shortens it to its points, below any car's length,
+    cuts only its unseen length."""
     pts = _face_points(n=60)
     box = np.array([40.0, 0.0, GROUND + 0.75, 3.9, 1.62, 1.5, 0.0])
     short = box.copy()
     short[3], short[0] = 1.8, 40.0 - 1.05  # as many points, half the footprint, the near face kept
-    choice = better_fit(pts, box, short, GROUND_MODEL)
+    choice = better_fit(pts, box, short, GROUND_MODEL, class_name="Car")
     assert choice.held_after == choice.held_before and choice.kept == "before"
-    assert "did not see" in choice.reason
+    assert "smaller than any Car" in choice.reason and "did not see" in choice.reason
+    assert better_fit(pts, box, short, GROUND_MODEL).kept == "after"  # of no known class: the tighter box
     lower = box.copy()
     lower[5], lower[2] = 1.1, GROUND + 0.55 + 0.4  # the same footprint, a top that still holds every point
     lower[2] = GROUND + 0.4 + 1.1 / 2
@@ -221,3 +223,13 @@ def test_many_more_points_win_whatever_the_share():
     off[:2] += 0.6 * np.array([np.cos(truth[6]), np.sin(truth[6])])  # 0.6 m along: ~14 % of the car left out
     choice = better_fit(pts, off, truth, GROUND_MODEL)
     assert choice.kept == "after" and choice.held_after - choice.held_before > 2 * np.sqrt(choice.held_after)
+
+
+def test_a_loose_rectangle_drawn_around_a_car_is_tightened():
+    """A worker's rough axis-aligned rectangle over a turned car holds every point in a larger box:
+    the re-fit, a car's size, wins."""
+    pts, truth = _car_points(yaw=0.5)
+    c, s = abs(np.cos(truth[6])), abs(np.sin(truth[6]))
+    drawn = np.array([*truth[:3], truth[3] * c + truth[4] * s, truth[3] * s + truth[4] * c, truth[5], 0.0])
+    choice = better_fit(pts, drawn, truth, GROUND_MODEL, class_name="Car")
+    assert choice.held_after == choice.held_before and choice.kept == "after"

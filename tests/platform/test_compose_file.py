@@ -32,6 +32,7 @@ WELL_KNOWN_PREFIXES = ("POSTGRES_", "MINIO_")
 NOT_DEPLOYED = {
     "SANE_DATA_DIR": "the sample data of the tests and benchmarks, not of a deployment",
     "SANE_TEST_SCENES": "chooses the test suite's scenes",
+    "SANE_TEST_ORDER": "the test suite's order (CI's newcomer run reverses it)",
     "SANE_VAR_DIR": "the embedded default's SQLite database and media; compose has PostgreSQL and MEDIA_ROOT",
     "STATIC_ROOT": "fixed when the image is built (collectstatic); changed at run time, whitenoise would "
                    "serve an empty folder",
