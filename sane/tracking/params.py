@@ -160,9 +160,10 @@ class TrackingParams:
     off: the filter's running estimate."""
 
     height_follows_points: bool = True
-    """A carried box's top rises to its points when they reach above it (``sane.tracking.height``;
-    motion and guided, never copy; only up: a frame that shows less of an object says nothing of
-    its height). Off: the height is exactly the one given."""
+    """A carried vehicle's top (a box at least ``heading_min_length`` long) rises to its points
+    when they reach above it (``sane.tracking.height``; motion and guided, never copy; only up: a
+    frame that shows less of an object says nothing of its height; a person's top is a head, not a
+    roof). Off: the height is exactly the one given."""
     height_gap: float = 0.3
     """A vertical gap wider than this (m) between points over the footprint ends the object's body
     (the roof and a branch above it are apart) ..."""

@@ -108,3 +108,18 @@ def test_carry_to_the_end_keeps_the_tallest_it_saw():
     res = carry_to_end(BOXED[None], frames, method="guided")
     heights = res.track_boxes(0)[:, 5]
     assert heights.size == 3 and np.allclose(heights, 2.0, atol=0.02)  # grown on the first, kept on the others
+
+
+def test_a_person_or_rider_keeps_its_height():
+    """No vehicle's faces (shorter than heading_min_length): a head or a raised arm above the box is
+    no roof, and a box that only rises would climb frame by frame."""
+    rider = np.array([10.0, -2.0, GROUND + 0.85, 1.7, 0.6, 1.7, 0.0])
+    rng = np.random.default_rng(5)
+    body = rng.uniform([-0.8, -0.25, -0.55], [0.8, 0.25, 0.85], size=(300, 3))
+    arm = rng.uniform([-0.1, -0.1, 0.86], [0.1, 0.1, 1.1], size=(20, 3))  # a raised arm above the box
+    pts = np.vstack([body, arm]) + rider[:3]
+    out, raised = follow_top(pts, rider[None])
+    assert not raised.any() and np.array_equal(out[0], rider)
+    long = rider.copy()
+    long[3] = TrackingParams().heading_min_length  # the same points, over a vehicle's length: raised
+    assert follow_top(pts, long[None])[1].all()
