@@ -52,6 +52,16 @@ def simulated_click(points: np.ndarray, box: np.ndarray, inside_mask: np.ndarray
     return points[best, :3].astype(np.float64)
 
 
+def range_band(r: float, edges) -> str:
+    """The name of the band of ``edges`` (ascending metres) that range ``r`` falls in: "0-10", ..., "40+"."""
+    lo = 0
+    for hi in edges:
+        if r < hi:
+            return f"{lo:g}-{hi:g}"
+        lo = hi
+    return f"{lo:g}+"
+
+
 def summarize_ious(ious) -> dict:
     """mean/std over IoU > 0 (the paper's rule), recall over every scored object."""
     a = np.asarray(ious, dtype=np.float64).reshape(-1)

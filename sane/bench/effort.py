@@ -46,6 +46,7 @@ from sane.effort.run import effort_records
 from sane.errors import InputError
 from sane.io import load_dataset
 from sane.metrics import class_group, summarize_ious
+from sane.metrics import range_band as metrics_range_band
 
 ASSISTS = ("carry", "proposal", "oneclick", "draw", "interpolate", "image_click")  # "interpolate": a filled box
 RANGE_BANDS = (10.0, 20.0, 30.0, 40.0)  # metres: 0-10, 10-20, 20-30, 30-40, 40+
@@ -77,12 +78,7 @@ def add_arguments(parser) -> None:
 
 
 def range_band(r: float) -> str:
-    lo = 0
-    for hi in RANGE_BANDS:
-        if r < hi:
-            return f"{lo:g}-{hi:g}"
-        lo = hi
-    return f"{lo:g}+"
+    return metrics_range_band(r, RANGE_BANDS)
 
 
 def age_band(age: int) -> str:

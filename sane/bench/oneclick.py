@@ -7,6 +7,14 @@ the whole frame: the per-click cost the paper replaced, measured in the same run
 points. ``evaluate_oneclick`` is reused by the segmentation benchmark with other segmenters.
 The heading is scored too (``heading_within_30``, ``heading_flipped``): a BEV IoU does not see a
 box turned by 180 degrees, a worker does. Several ``--data`` folders are also pooled.
+
+The *ceiling* tells clustering losses from fitting losses: the same fit (``fit_cluster`` on the same
+local ground, class guessed the same way) run on the reference box's own foreground points, a
+perfect cluster (``ceiling_mean_iou``, ``ceiling_recall_50`` in ``per_class``). ``breakdown``
+splits the objects by range band and by side (ahead of the sensor or behind it), each with the
+one-click and ceiling figures and the cluster's quality against the reference's points
+(``cluster_recall``: the share of the object's foreground points the cluster holds,
+``cluster_precision``: the share of the cluster inside the box, grown by 0.3 m).
 """
 
 from __future__ import annotations
@@ -15,17 +23,21 @@ import time
 
 import numpy as np
 
+from sane.boxes import points_in_box
 from sane.io import load_dataset
 from sane.iou import bev_iou
 from sane.metrics import (
     class_group,
     per_class_summary,
     percentile_ms,
+    range_band,
     scored_objects,
     simulated_click,
     summarize_ious,
 )
 from sane.oneclick import OneClickParams, build_context, one_click
+from sane.oneclick.fit import fit_cluster
+from sane.oneclick.localground import local_ground
 from sane.segmentation.base import get_segmenter
 
 DBSCAN_EPS = 0.45
@@ -81,6 +93,70 @@ def _with_heading(per_class: dict, errors, classes) -> dict:
     return per_class
 
 
+CEILING_MIN_POINTS = 3  # fewer foreground points in the reference box: no ceiling fit (IoU 0)
+PRECISION_MARGIN = 0.3  # metres around the reference box whose points still count as the object's
+RANGE_BANDS = (20.0, 40.0, 60.0, 80.0)  # metres: 0-20, 20-40, 40-60, 60-80, 80+
+
+
+def ceiling_fit(ctx, ref: np.ndarray, prm: OneClickParams) -> tuple[float, np.ndarray]:
+    """(BEV IoU, fg indices) of the fit on the reference box's own foreground points: one-click's
+    fit given a perfect cluster."""
+    own = np.flatnonzero(points_in_box(ctx.fg_xyz, ref))
+    if own.size < CEILING_MIN_POINTS:
+        return 0.0, own
+    xyz = ctx.fg_xyz[own]
+    ground = local_ground(ctx.ground, xyz, prm)
+    fit = fit_cluster(xyz, ground, prm, class_name=None, visibility=ctx.range_image)
+    box = fit.box
+    return (float(bev_iou(box, ref)) if np.all(np.isfinite(box)) else 0.0), own
+
+
+def cluster_quality(ctx, result, ref: np.ndarray, own: np.ndarray) -> tuple[float, float]:
+    """(recall, precision) of the click's cluster against the reference's foreground points."""
+    if result is None or not result.ok or result.indices.size == 0:
+        return 0.0, 0.0
+    fg = np.flatnonzero(np.isin(ctx.fg_index, result.indices))
+    recall = float(np.isin(own, fg).mean()) if own.size else 0.0
+    near = points_in_box(ctx.fg_xyz[fg], ref, margin=PRECISION_MARGIN)
+    return recall, float(near.mean()) if fg.size else 0.0
+
+
+def breakdown(rows: list[dict]) -> dict:
+    """{"range": {band: figures}, "side": {"ahead"|"behind": figures}} over ``rows`` (one per scored
+    object: iou, ceiling, recall, precision, range, x, class); vehicles and each other class apart."""
+    def figures(sel):
+        iou = np.array([r["iou"] for r in sel])
+        ceil = np.array([r["ceiling"] for r in sel])
+        return {"objects": len(sel), **{k: round(v, 4) for k, v in summarize_ious(iou).items() if k != "objects"},
+                "ceiling_mean_iou": round(float(ceil[ceil > 0].mean()) if np.any(ceil > 0) else 0.0, 4),
+                "ceiling_recall_50": round(float(np.mean(ceil >= 0.5)), 4),
+                "cluster_recall": round(float(np.mean([r["recall"] for r in sel])), 4),
+                "cluster_precision": round(float(np.mean([r["precision"] for r in sel])), 4)}
+    out = {}
+    for group in sorted({class_group(r["class"]) for r in rows}):
+        mine = [r for r in rows if class_group(r["class"]) == group]
+        by_range = {}
+        for name in dict.fromkeys(range_band(r, RANGE_BANDS) for r in (0.0, *RANGE_BANDS)):
+            sel = [r for r in mine if range_band(r["range"], RANGE_BANDS) == name]
+            if sel:
+                by_range[name] = figures(sel)
+        sides = {side: figures(sel) for side, sel in
+                 (("ahead", [r for r in mine if r["x"] >= 0]), ("behind", [r for r in mine if r["x"] < 0])) if sel}
+        out[group] = {"range": by_range, "side": sides}
+    return out
+
+
+def _with_ceiling(per_class: dict, ceilings, classes) -> dict:
+    """``per_class`` with ``ceiling_mean_iou`` and ``ceiling_recall_50`` added to each entry."""
+    c = np.asarray(ceilings, dtype=np.float64)
+    classes = list(classes)
+    for name, row in per_class.items():
+        mask = np.array([(class_group(k) == "vehicle") if name == "vehicle" else (k == name) for k in classes])
+        s = summarize_ious(c[mask])
+        row["ceiling_mean_iou"], row["ceiling_recall_50"] = s["mean_iou"], s["recall_50"]
+    return per_class
+
+
 def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | None = None,
                       min_points: int = 20, dbscan: bool = True, details: bool = False,
                       class_hint: bool = False, raw: bool = False) -> dict:
@@ -102,7 +178,7 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
     seg_name = getattr(seg, "name", type(seg).__name__)
     prm = params or OneClickParams()
     ious, classes, click_s, context_s, dbscan_s, records = [], [], [], [], [], []
-    boxes, refs = [], []
+    boxes, refs, ceilings, rows = [], [], [], []
     failures = 0
     frames = 0
     for scene in scenes:
@@ -130,6 +206,11 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
                         iou = float(bev_iou(result.box, ref))
                 if result is None or not result.ok:
                     failures += 1
+                ceiling, own = ceiling_fit(ctx, ref, prm) if ctx.tree is not None else (0.0, np.zeros(0, int))
+                recall, precision = cluster_quality(ctx, result, ref, own)
+                ceilings.append(ceiling)
+                rows.append({"iou": iou, "ceiling": ceiling, "recall": recall, "precision": precision,
+                             "range": float(np.hypot(ref[0], ref[1])), "x": float(ref[0]), "class": labels.classes[m]})
                 ious.append(iou)
                 classes.append(labels.classes[m])
                 boxes.append(result.box if result is not None and result.ok else None)
@@ -143,6 +224,7 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
                         "reason": None if result is None else result.reason,
                         "range": float(np.hypot(ref[0], ref[1])),
                         "points": int(inside[:, m].sum()),
+                        "ceiling_iou": ceiling, "cluster_recall": recall, "cluster_precision": precision,
                         "diagnostics": None if result is None else result.diagnostics,
                     })
             frame.drop_points()
@@ -158,10 +240,14 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
         "dbscan_latency_ms_p50": dbscan_p50,
         "speedup_vs_dbscan": dbscan_p50 / click_p50 if click_p50 > 0 and dbscan_s else 0.0,
         "segmenter": seg_name,
-        "per_class": _with_heading(per_class_summary(ious, classes), yaw_err, classes),
+        "per_class": _with_ceiling(_with_heading(per_class_summary(ious, classes), yaw_err, classes),
+                                   ceilings, classes),
         "frames": frames,
         "failed_clicks": failures,
         "mode": prm.mode,
+        "ceiling_mean_iou": summarize_ious(ceilings)["mean_iou"],
+        "ceiling_recall_50": summarize_ious(ceilings)["recall_50"],
+        "breakdown": breakdown(rows),
     })
     if class_hint:
         out["class_hint"] = True
@@ -171,7 +257,7 @@ def evaluate_oneclick(scenes, segmenter="geometric", params: OneClickParams | No
         out["clicks"] = records
     if raw:
         out["_raw"] = {"ious": list(ious), "classes": list(classes), "heading_errors": yaw_err.tolist(),
-                       "click_s": list(click_s)}
+                       "click_s": list(click_s), "ceilings": list(ceilings), "rows": rows}
     return out
 
 
@@ -182,12 +268,16 @@ def pooled_summary(runs: list[dict]) -> dict:
     classes = [c for r in runs for c in r["_raw"]["classes"]]
     errors = np.array([v for r in runs for v in r["_raw"]["heading_errors"]], dtype=np.float64)
     click_s = [v for r in runs for v in r["_raw"]["click_s"]]
+    ceilings = [v for r in runs for v in r["_raw"]["ceilings"]]
     out = summarize_ious(ious)
     out.update(heading_summary(errors))
     out.update({
         "latency_ms_p50": percentile_ms(click_s, 50),
         "latency_ms_p95": percentile_ms(click_s, 95),
-        "per_class": _with_heading(per_class_summary(ious, classes), errors, classes),
+        "per_class": _with_ceiling(_with_heading(per_class_summary(ious, classes), errors, classes), ceilings, classes),
+        "ceiling_mean_iou": summarize_ious(ceilings)["mean_iou"],
+        "ceiling_recall_50": summarize_ious(ceilings)["recall_50"],
+        "breakdown": breakdown([row for r in runs for row in r["_raw"]["rows"]]),
         "frames": sum(r["frames"] for r in runs),
         "failed_clicks": sum(r["failed_clicks"] for r in runs),
     })

@@ -274,7 +274,12 @@ def guide_boxes(
         out[free] = boxes
     # 5) blend with the prediction, weighted by the two uncertainties
     if params.search_std > 0 and free.size:
-        fused = blend(boxes_in[free], out[free], std[free], params.search_std, keep_yaw=fitted[free])
+        # the search measures the place only as well as its points pin it: along and across the box,
+        # how far it could slide and hold about as many points (``SearchResult.spread``)
+        spread = np.array([results[i].spread if boxes_in[i, 3] >= params.heading_min_length else (0.0, 0.0)
+                           for i in free]) if params.search_spread else None
+        fused = blend(boxes_in[free], out[free], std[free], params.search_std, keep_yaw=fitted[free],
+                      spread=spread)
         # walking back from the blend leads to the searched boxes, which are already apart
         paths = [np.vstack([a, b]) for a, b in zip(out[free], fused)]
         boxes, _ = backtrack(paths, fixed, params)
@@ -375,18 +380,31 @@ def _guided_info(out, boxes_in, std, results, final, free, m, fitted) -> StepInf
     return StepInfo(counts, fell, fitted, shift, boxes_in.copy(), std.copy())
 
 
-def blend(pred: np.ndarray, searched: np.ndarray, pred_std, search_std: float, keep_yaw=None) -> np.ndarray:
+def blend(pred: np.ndarray, searched: np.ndarray, pred_std, search_std: float, keep_yaw=None,
+          spread=None) -> np.ndarray:
     """Kalman-style blend of predicted and searched boxes (centre x, y and yaw).
 
     The searched box is read as a measurement of the position with std ``search_std``; the
     prediction has the filter's std. A track whose motion is well known (small std) is only
     nudged by the points, a new track (large std) takes the searched position. ``keep_yaw``:
     (M,) mask of boxes whose searched yaw is kept as it is (already a blend: a fitted heading).
+    ``spread``: (M, 2) how far along and across its box each search could slide on its points
+    (``SearchResult.spread``); the measurement std of that axis is then at least that.
     """
     s2 = np.asarray(pred_std, dtype=np.float64) ** 2
-    w = s2 / (s2 + float(search_std) ** 2)
+    m = pred.shape[0]
+    sd = np.full((m, 2), float(search_std))
+    if spread is not None:
+        sd = np.maximum(sd, np.asarray(spread, dtype=np.float64).reshape(m, 2))
+    w_axes = s2[:, None] / (s2[:, None] + sd**2)  # (M, 2): along and across the predicted box
+    c, s = np.cos(pred[:, 6]), np.sin(pred[:, 6])
+    d = searched[:, :2] - pred[:, :2]
+    along, across = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+    along, across = along * w_axes[:, 0], across * w_axes[:, 1]
     out = searched.copy()
-    out[:, :2] = pred[:, :2] + w[:, None] * (searched[:, :2] - pred[:, :2])
+    out[:, 0] = pred[:, 0] + along * c - across * s
+    out[:, 1] = pred[:, 1] + along * s + across * c
+    w = s2 / (s2 + float(search_std) ** 2)
     yaw = wrap_yaw(pred[:, 6] + w * wrap_yaw(searched[:, 6] - pred[:, 6]))
     if keep_yaw is not None:
         yaw = np.where(np.asarray(keep_yaw, dtype=bool), searched[:, 6], yaw)

@@ -108,6 +108,15 @@ class TrackingParams:
     """How far a searched position may be from the object (m), read as a measurement std: the
     final centre is the Kalman blend of prediction and search (0 disables the blend)."""
 
+    search_spread: bool = True
+    """The search's measurement std along and across a vehicle's box (``heading_min_length`` long
+    or more) is at least how far it could slide there and hold about as many points (its plateau,
+    ``SearchResult.spread``): a far, sparse or end-on box its faces do not pin keeps the prediction
+    along the axis they leave open. A person or a rider has no faces to slide along: the search
+    centres it on its points as before (on KITTI tracking their 10-step chains drifted with it).
+    On aiMotive (reference history) guided iou_1 / iou_5 0.950 / 0.891 -> 0.960 / 0.905, KITTI
+    tracking 0.915 / 0.870 -> 0.917 / 0.875."""
+
     interpolation_search_std: float = 0.15
     """``search_std`` (m) for boxes filled between two keyframes (``sane.tracking.interpolate``): that
     path is pinned at both ends by confirmed boxes, so it is trusted more than a one-sided

@@ -24,7 +24,7 @@ count could pull it back with.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +47,10 @@ class SearchResult:
     crop_points: np.ndarray | None = None
     crop_centre: np.ndarray | None = None
     crop_half: float = 0.0
+    # (2,) how far (std, m, along and across the box) the chosen place could move and hold about as
+    # many points: the candidates of the last level within a count's own noise of the best
+    # (``plateau_spread``); what the points pin down, and what they leave open
+    spread: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def covers(self, box: np.ndarray, padding: float) -> bool:
         """Whether a search of ``box`` with ``padding`` stays inside the stored crop."""
@@ -92,6 +96,7 @@ def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws, gap_t
     centre_idx = k // 2
     best = (-1, np.inf, np.inf, box)
     here = (0, np.inf, np.inf)
+    spread = np.zeros(2)
     for dyaw in yaws:
         yaw = box[6] + dyaw
         c, s = np.cos(yaw), np.sin(yaw)
@@ -102,6 +107,8 @@ def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws, gap_t
         inx, iny = lx <= hl, ly <= hw
         counts = inx.astype(np.float32) @ iny.astype(np.float32).T  # (k, k): [offset_l, offset_w]
         cmax = counts.max() if counts.size else 0.0
+        if dyaw == 0.0:
+            spread = plateau_spread(counts, offsets)
         tied = np.argwhere(counts >= cmax - 0.5) if cmax > 0 else np.zeros((0, 2), dtype=int)
         if dyaw == 0.0:
             tied = np.vstack([tied, [[centre_idx, centre_idx]]])  # always score the centre
@@ -134,7 +141,23 @@ def _evaluate(pts: np.ndarray, box: np.ndarray, offsets: np.ndarray, yaws, gap_t
             nb[1] += u * s + v * c
             nb[6] = wrap_yaw(yaw)
             best = (cnt, exc, dst, nb)
-    return best, here
+    return best, here, spread
+
+
+PLATEAU_LOSS = 4  # points a place may lose against the best and still be as good (see plateau_spread)
+
+
+def plateau_spread(counts: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(2,) std (m) along and across of the grid offsets whose count lies within ``PLATEAU_LOSS``
+    of the best. Two places differ only by the points one holds and the other does not; a place
+    that loses n of them against the best (and gains none) is worse beyond two standard deviations
+    of a fair split only when n > 2 sqrt(n), n > 4. A box whose faces the points pin has a narrow
+    plateau; a far, sparse or end-on one slides along it."""
+    cmax = float(counts.max()) if counts.size else 0.0
+    if cmax <= 0:
+        return np.full(2, float(np.std(offsets)))
+    ii, jj = np.nonzero(counts >= cmax - PLATEAU_LOSS)
+    return np.array([float(np.std(offsets[ii])), float(np.std(offsets[jj]))])
 
 
 def greedy_search(
@@ -175,12 +198,13 @@ def greedy_search(
     current = start
     path = [start.copy()]
     count, excess, dist = -1, np.inf, np.inf
+    spread = np.zeros(2)
     gap_tol = params.front_gap_tolerance
     for _ in range(max(int(params.max_depth), 1)):
         if np.max(np.abs(current[:2] - crop_centre)) > margin:  # drifted off the crop: re-crop
             crop_centre = current[:2].copy()
             pts = grid.crop(current, reach + margin, floor, top)
-        (cnt, exc, dst, nb), here = _evaluate(pts, current, offsets, yaws, gap_tol)
+        (cnt, exc, dst, nb), here, spread = _evaluate(pts, current, offsets, yaws, gap_tol)
         if count < 0:
             count, excess, dist = here
         better = cnt > count or (cnt == count and (exc < excess or (exc == excess and dst < dist - tol)))
@@ -188,7 +212,7 @@ def greedy_search(
             break
         count, excess, dist, current = cnt, exc, dst, nb
         path.append(nb.copy())
-    kept = dict(floor=floor, crop_points=pts, crop_centre=crop_centre, crop_half=reach + margin)
+    kept = dict(floor=floor, crop_points=pts, crop_centre=crop_centre, crop_half=reach + margin, spread=spread)
     if count < params.min_points:
         return SearchResult(start, start[None, :].copy(), max(count, 0), dist, True, **kept)
     return SearchResult(current, np.array(path), count, dist, False, **kept)
