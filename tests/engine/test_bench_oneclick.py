@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from sane.bench.__main__ import main
@@ -90,3 +91,32 @@ def test_cli_on_real_kitti_objects(kitti_object_dir, capsys):
     _check_keys(out)
     assert out["objects"] > 10 and "vehicle" in out["per_class"]
     assert out["per_class"]["vehicle"]["recall_50"] > 0.5
+
+
+def test_the_ceiling_and_the_breakdown_tell_clustering_from_fitting(scene):
+    """The ceiling is the fit on each reference box's own points: a perfect cluster. Its figures sit
+    beside one-click's in every class, and the breakdown splits the objects by range and side."""
+    out = evaluate_oneclick([scene], "geometric", None, min_points=20, dbscan=False, details=True)
+    for cls, row in out["per_class"].items():
+        assert 0.0 <= row["ceiling_recall_50"] <= 1.0 and 0.0 <= row["ceiling_mean_iou"] <= 1.0, cls
+    assert out["per_class"]["vehicle"]["ceiling_recall_50"] == 1.0  # clean synthetic cars: the fit is good
+    for click in out["clicks"]:
+        assert 0.0 <= click["cluster_recall"] <= 1.0 and 0.0 <= click["cluster_precision"] <= 1.0
+        if click["iou"] > 0:
+            assert click["cluster_recall"] > 0.5  # the click's cluster holds most of its object
+    veh = out["breakdown"]["vehicle"]
+    assert sum(b["objects"] for b in veh["range"].values()) == out["per_class"]["vehicle"]["objects"]
+    assert set(veh["range"]) <= {"0-20", "20-40", "40-60", "60-80", "80+"}
+    assert sum(s["objects"] for s in veh["side"].values()) == 3 and set(veh["side"]) == {"ahead"}
+    assert set(out["breakdown"]) == {"vehicle", "Pedestrian", "Cyclist"}
+
+
+def test_the_ceiling_fails_where_the_reference_box_holds_nothing(scene):
+    from sane.bench.oneclick import ceiling_fit
+    from sane.oneclick import build_context
+
+    frame = scene.frames[0]
+    ctx = build_context(frame.points, "geometric")
+    empty = [200.0, 200.0, 0.0, 4.0, 1.8, 1.5, 0.0]  # far outside the frame
+    iou, own = ceiling_fit(ctx, np.array(empty), OneClickParams())
+    assert iou == 0.0 and own.size == 0
