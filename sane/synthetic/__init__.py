@@ -18,7 +18,7 @@ from sane.synthetic.config import SyntheticConfig, make_config
 from sane.synthetic.ground import Heightfield
 from sane.synthetic.objects import BACKGROUND, LABELLED, SIZE_RANGES
 from sane.synthetic.render import GROUND, Sweep, labels, render
-from sane.synthetic.sensor import ELEVATIONS_DEG, kitti_like_calibration, ray_grid
+from sane.synthetic.sensor import ELEVATIONS_DEG, beam_elevations, kitti_like_calibration, ray_grid
 from sane.synthetic.sequence import (
     hand_placed_config,
     make_scene,
@@ -38,6 +38,7 @@ __all__ = [
     "Sweep",
     "SyntheticConfig",
     "World",
+    "beam_elevations",
     "hand_placed_config",
     "kitti_like_calibration",
     "labels",

@@ -44,7 +44,10 @@ class SyntheticConfig:
     bumps: float = 0.1  # amplitude bound of the smooth bumps, metres (wavelengths 12-40 m)
     road: bool = True  # lane markings, kerb-side sidewalk and terrain reflectivities on the ground
 
-    # --- sensor: a Velodyne HDL-64E like KITTI's -----------------------------------------------
+    # --- sensor: a Velodyne HDL-64E like KITTI's (other beam counts and fields of view on request) -
+    beams: int = 64  # lasers; with the default field of view the HDL-64E's two blocks, else evenly spread
+    elevation_top: float = 2.0  # degrees, the top beam
+    elevation_bottom: float = -24.8  # degrees, the bottom beam
     horizontal_resolution: float = 0.17  # degrees between azimuth columns (KITTI at 10 Hz ~0.17)
     max_range: float = 100.0  # metres; farther surfaces give no return
     sensor_height: float = 1.73  # metres above the road
@@ -73,7 +76,7 @@ class SyntheticConfig:
                 raise bad(name, "a number")
             if not np.isfinite(value):
                 raise bad(name, "finite")
-        for name in ("seed", "n_frames", *_COUNTS):
+        for name in ("seed", "n_frames", "beams", *_COUNTS):
             if int(getattr(self, name)) != getattr(self, name):
                 raise bad(name, "an integer")
         for name in ("seed", *_COUNTS, "noise", "bumps", "intensity_noise", "ego_speed"):
@@ -94,6 +97,10 @@ class SyntheticConfig:
             raise bad("slope", "within +-0.2")
         if self.horizontal_resolution > 5.0:
             raise bad("horizontal_resolution", "at most 5 degrees")
+        if not 2 <= self.beams <= 256:
+            raise bad("beams", "between 2 and 256")
+        if not -90.0 < self.elevation_bottom < self.elevation_top < 90.0:
+            raise bad("elevation_top", f"above elevation_bottom ({self.elevation_bottom!r}), both within +-90 degrees")
         return self
 
 

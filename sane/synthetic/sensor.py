@@ -1,4 +1,5 @@
-"""The simulated sensor: a 64-beam spinning LiDAR like KITTI's HDL-64E, and a KITTI-like camera 2.
+"""The simulated sensor: a spinning LiDAR (by default 64 beams like KITTI's HDL-64E; any beam count
+and vertical field of view on request), and a KITTI-like camera 2.
 
 The ray grid is (beam, azimuth column); beams are sorted from the top down and columns by sensor
 azimuth, so the rays that can see one object form a rectangle of the grid (a slice of beams times
@@ -15,6 +16,16 @@ from sane.scene import KITTI_IMAGE_SIZE, Calibration
 
 # HDL-64E: an upper block of 32 lasers at ~1/3 degree spacing and a lower block at ~1/2 degree.
 ELEVATIONS_DEG = np.concatenate([np.linspace(2.0, -8.33, 32), np.linspace(-8.83, -24.8, 32)])
+HDL64E = (64, 2.0, -24.8)  # (beams, top, bottom deg): the default scanner
+
+
+def beam_elevations(beams: int = 64, top_deg: float = 2.0, bottom_deg: float = -24.8) -> np.ndarray:
+    """Elevations (deg, descending) of the scanner's beams: the HDL-64E's two blocks for its own
+    (beams, top, bottom), else ``beams`` spread evenly from ``top_deg`` to ``bottom_deg`` (as a
+    32-beam HDL-32E or a 128-beam Ouster lays them out)."""
+    if (int(beams), float(top_deg), float(bottom_deg)) == HDL64E:
+        return ELEVATIONS_DEG.copy()
+    return np.linspace(float(top_deg), float(bottom_deg), int(beams))
 
 
 @dataclass(frozen=True)
@@ -46,11 +57,12 @@ class RayGrid:
         return slice(b0, b1)
 
 
-def ray_grid(horizontal_resolution_deg: float) -> RayGrid:
-    """The HDL-64E ray grid at the given horizontal resolution (rounded to whole columns)."""
+def ray_grid(horizontal_resolution_deg: float, elevations_deg=None) -> RayGrid:
+    """The ray grid at the given horizontal resolution (rounded to whole columns) of beams at
+    ``elevations_deg`` (descending; default the HDL-64E's)."""
     n_cols = max(8, int(round(360.0 / horizontal_resolution_deg)))
     az = -np.pi + (np.arange(n_cols) + 0.5) * (2.0 * np.pi / n_cols)
-    el = np.radians(ELEVATIONS_DEG)
+    el = np.radians(ELEVATIONS_DEG if elevations_deg is None else np.asarray(elevations_deg, dtype=np.float64))
     ce = np.cos(el)[:, None]
     dirs = np.empty((el.size, n_cols, 3))
     dirs[..., 0] = ce * np.cos(az)[None, :]

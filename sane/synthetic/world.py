@@ -17,7 +17,7 @@ from sane.scene import Calibration
 from sane.synthetic.config import SyntheticConfig
 from sane.synthetic.ground import Heightfield
 from sane.synthetic.objects import ALL_CLASSES, LABELLED, Parts, build_parts, sample_size
-from sane.synthetic.sensor import RayGrid, kitti_like_calibration, ray_grid
+from sane.synthetic.sensor import RayGrid, beam_elevations, kitti_like_calibration, ray_grid
 
 ROAD_Y = 1.75  # world y of the road centreline: the ego starts in the inner right-hand lane
 LANES = (-5.25, -1.75, 1.75, 5.25)  # lane centres, road coordinates; v < 0 drives +x
@@ -357,5 +357,6 @@ def make_world(cfg: SyntheticConfig, objects=None) -> World:
         if obj.cls in LABELLED:
             obj.track_id = next_id
             next_id += 1
-    return World(cfg, ground, ray_grid(float(cfg.horizontal_resolution)), all_objects, times,
+    elevations = beam_elevations(int(cfg.beams), float(cfg.elevation_top), float(cfg.elevation_bottom))
+    return World(cfg, ground, ray_grid(float(cfg.horizontal_resolution), elevations), all_objects, times,
                  ego_xy, ego_yaw, poses, kitti_like_calibration())
