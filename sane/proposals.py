@@ -111,14 +111,15 @@ def foreground_clusters(xyz: np.ndarray, radius: float = CLUSTER_RADIUS, min_poi
     return keep
 
 
-def propose_frame(points: np.ndarray, segmenter=None, params=None, scorer=None) -> FrameProposals:
+def propose_frame(points: np.ndarray, segmenter=None, params=None, scorer=None, sensor=None) -> FrameProposals:
     """Boxes for every foreground cluster of a frame (the one-click fit at each cluster's centre).
 
     ``scorer``: a segmenter whose foreground scores each proposal (``objectness``); None keeps the
-    geometric segmenter's mean confidence as the score.
+    geometric segmenter's mean confidence as the score. ``sensor``: the scene's ``SensorProfile``
+    (None: read from the frame), as for ``build_context``.
     """
     seg = segmenter or get_segmenter(default_segmenter_name())
-    ctx = build_context(points, seg, params)
+    ctx = build_context(points, seg, params, sensor=sensor)
     scored = scorer.segment(points) if scorer is not None else None
     fg = np.flatnonzero(ctx.segmentation.foreground)
     claimed = np.zeros(points.shape[0], dtype=bool)

@@ -17,8 +17,8 @@ from scipy.spatial import cKDTree
 from sane.errors import InputError
 from sane.ground import GroundModel, estimate_ground
 from sane.oneclick.params import OneClickParams
-from sane.oneclick.scanner import ring_spacing
 from sane.segmentation.base import SegmentationResult, get_segmenter
+from sane.sensor import SensorProfile, ring_spacing
 
 FREE, HIDDEN, UNKNOWN = 0, 1, 2
 
@@ -95,7 +95,8 @@ class FrameContext:
     bounds: np.ndarray  # (2, 3) min and max of the finite points
     segmenter: str = ""
     timings_ms: dict = field(default_factory=dict)
-    ring_spacing: float = 0.0  # radians between the scanner's rings, read from the points (0: unknown)
+    ring_spacing: float = 0.0  # radians between the scanner's rings: the profile's, else read from the points
+    sensor: SensorProfile | None = None  # the scene's measured scanner, when the caller has it
 
     @property
     def n_voxels(self) -> int:
@@ -130,11 +131,14 @@ def _resolve_segmenter(segmenter):
 
 
 def build_context(points, segmenter=None, params: OneClickParams | None = None,
-                  segmentation: SegmentationResult | None = None) -> FrameContext:
+                  segmentation: SegmentationResult | None = None,
+                  sensor: SensorProfile | None = None) -> FrameContext:
     """Segment the frame (or take a given ``segmentation``) and index its foreground.
 
     ``segmenter`` is a Segmenter, a registered name, or None for the geometric one. Non-finite
     points are kept in ``points`` (indices stay the frame's) but never enter the foreground.
+    ``sensor``: the scene's measured profile (``sane.sensor``); None: what the context needs
+    about the scanner is read from this frame's points.
     """
     p = np.asarray(points)
     if p.ndim != 2 or p.shape[1] < 3:
@@ -192,7 +196,7 @@ def build_context(points, segmenter=None, params: OneClickParams | None = None,
     t3 = time.perf_counter()
     rimg = RangeImage.build(xyz_all[finite])
     timings["range_image"] = (time.perf_counter() - t3) * 1000.0
-    rings = ring_spacing(xyz_all)
+    rings = sensor.ring_spacing if sensor is not None and sensor.ring_spacing > 0 else ring_spacing(xyz_all)
     bounds = (np.stack([xyz_all[finite].min(axis=0), xyz_all[finite].max(axis=0)])
               if finite.any() else np.zeros((2, 3)))
     timings["total"] = (time.perf_counter() - t0) * 1000.0
@@ -201,5 +205,5 @@ def build_context(points, segmenter=None, params: OneClickParams | None = None,
         voxel=v, vox_centres=centres, vox_of_fg=vox_of_fg, vox_order=order, vox_start=start,
         vox_range=np.hypot(centres[:, 0], centres[:, 1]), vox_hag=ground.height_above(centres),
         grow_xyz=grow_xyz, z_scale=prm.grow_z_scale, tree=tree, range_image=rimg,
-        bounds=bounds, segmenter=seg_name, timings_ms=timings, ring_spacing=rings,
+        bounds=bounds, segmenter=seg_name, timings_ms=timings, ring_spacing=rings, sensor=sensor,
     )

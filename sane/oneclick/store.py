@@ -23,6 +23,7 @@ from sane.errors import InputError
 from sane.ground import GroundModel
 from sane.oneclick.context import FrameContext, RangeImage
 from sane.segmentation.base import SegmentationResult
+from sane.sensor import SensorProfile
 
 # bump when the saved layout or anything build_context computes changes: older files are then ignored
 CONTEXT_FORMAT = 2
@@ -50,6 +51,7 @@ def context_to_bytes(ctx: FrameContext) -> bytes:
         "ground_cell": float(ctx.ground.cell), "ground_info": ctx.ground.info,
         "range": [float(ctx.range_image.az_res), float(ctx.range_image.el_res), float(ctx.range_image.el_min)],
         "confidence_ones": bool(np.all(conf == 1.0)), "ring_spacing": float(ctx.ring_spacing),
+        "sensor": None if ctx.sensor is None else ctx.sensor.to_dict(),
     }
     arrays = {
         "meta": np.frombuffer(json.dumps(meta, default=str).encode(), dtype=np.uint8),
@@ -74,6 +76,17 @@ def context_to_bytes(ctx: FrameContext) -> bytes:
 
 _REQUIRED = {"class_ids", "ground_origin", "ground_heights", "ground_observed", "fg_index", "vox_centres",
              "vox_of_fg", "vox_order", "vox_start", "range_nearest", "bounds"}
+
+
+def _sensor(data) -> SensorProfile | None:
+    """The profile the context was built with; None when there was none or it is of another version
+    (the ring spacing it gave is kept in ``ring_spacing`` all the same)."""
+    if data is None:
+        return None
+    try:
+        return SensorProfile.from_dict(data)
+    except InputError:
+        return None
 
 
 def context_from_bytes(blob: bytes, points, segmentation: SegmentationResult | None = None) -> FrameContext:
@@ -126,7 +139,7 @@ def context_from_bytes(blob: bytes, points, segmentation: SegmentationResult | N
         grow_xyz=grow_xyz, z_scale=z_scale, tree=tree,
         range_image=RangeImage(az_res, el_res, el_min, a["range_nearest"]),
         bounds=a["bounds"], segmenter=meta["segmenter"], timings_ms={},
-        ring_spacing=float(meta.get("ring_spacing", 0.0)),
+        ring_spacing=float(meta.get("ring_spacing", 0.0)), sensor=_sensor(meta.get("sensor")),
     )
     ctx.timings_ms["load"] = (time.perf_counter() - t0) * 1000.0
     return ctx
