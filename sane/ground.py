@@ -23,14 +23,17 @@ from scipy import ndimage
 from sane.errors import InputError
 
 SENSOR_HEIGHT = 1.73  # metres, KITTI's Velodyne above the road; fallback ground z = -1.73
+REACH_QUANTILE = 99.9  # the map reaches as far as this share of the returns (|x|, |y|): the scanner's reach
 
 
 @dataclass
 class GroundParams:
-    """Height-map settings; defaults suit a roof-mounted 64-beam scanner (KITTI)."""
+    """Height-map settings; defaults suit a roof-mounted scanner (KITTI's, nuScenes', aiMotive's)."""
 
     cell: float = 0.5  # metres; small enough for curbs, large enough to hold ground returns
-    max_range: float = 90.0  # metres; points farther away are ignored by the map
+    max_range: float | None = None  # metres (|x| or |y|); points farther away are ignored by the map. None:
+    #   the scanner's reach in this frame, all but its farthest 0.1 % of returns (KITTI's HDL-64E ends at
+    #   80 m, a highway Pandar64 sees the road to 150 m and more: a fixed 90 m left its far cars on a guess)
     low_quantile: float = 0.05  # per-cell z quantile: robust against a lone below-ground echo
     window_cells: int = 4  # opening half-width in cells: a 4.5 m window is wider than any vehicle
     cell_tol: float = 0.2  # a cell whose low z is this close to the opened surface is ground
@@ -115,7 +118,11 @@ def estimate_ground(points, params: GroundParams | None = None) -> GroundModel:
     prm = params or GroundParams()
     xyz = p[:, :3].astype(np.float64)
     keep = np.all(np.isfinite(xyz), axis=1)
-    keep &= (np.abs(xyz[:, 0]) <= prm.max_range) & (np.abs(xyz[:, 1]) <= prm.max_range)
+    reach = np.maximum(np.abs(xyz[:, 0]), np.abs(xyz[:, 1]))
+    limit = prm.max_range
+    if limit is None:
+        limit = float(np.percentile(reach[keep], REACH_QUANTILE)) if keep.any() else 0.0
+    keep &= reach <= limit
     xyz = xyz[keep]
     if xyz.shape[0] == 0:
         return GroundModel.flat()

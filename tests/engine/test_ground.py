@@ -111,3 +111,14 @@ def test_geometric_segmenter_is_registered_and_labels_ground():
     assert isinstance(res.ground, GroundModel)
     with pytest.raises(InputError):
         seg.segment(np.zeros(5))
+
+
+def test_the_map_reaches_as_far_as_the_scanner():
+    """A highway scanner sees the road 150 m ahead; the map follows a rising road that far (a map
+    cut at 90 m put a far car on the road as it was at 90 m, here 1.2 m too low)."""
+    rng = np.random.default_rng(3)
+    rising = _ground_grid(rng, extent=150.0, step=0.5, z_of=lambda x, y: -1.73 + 0.03 * x)
+    model = estimate_ground(rising.astype(np.float32))
+    assert model.height_at(np.array([[130.0, 0.0]]))[0] == pytest.approx(-1.73 + 0.03 * 130.0, abs=0.1)
+    cut = estimate_ground(rising.astype(np.float32), GroundParams(max_range=90.0))  # a fixed reach still holds
+    assert cut.height_at(np.array([[130.0, 0.0]]))[0] == pytest.approx(-1.73 + 0.03 * 90.0, abs=0.1)
