@@ -14,10 +14,12 @@ from sane.synthetic import SyntheticConfig, make_scene
 from tasks.actions.experiments import apply_to_tasks
 from tasks.actions.importing import LABEL_MODES, import_scenes, load_for_import
 from tasks.actions.segmenters import active_model
+from tasks.actions.sensor import measure_scene
 from tasks.actions.tasks import create_tasks_for_scene
 from tasks.actions.training import runs as training_runs
 from tasks.admin_experiments import AssignmentForm, ExperimentInline
 from tasks.admin_params import override_help
+from tasks.admin_sensor import profile_html
 from tasks.jobs import queue_precompute, runs_in_process
 from tasks.models import (
     AnnotationEvent,
@@ -195,9 +197,14 @@ class SceneAdmin(admin.ModelAdmin):
     list_display = ("name", "project", "layout", "frames", "state", "updated_at")
     list_filter = ("project", "layout", "status", "has_poses")
     search_fields = ("name", "source")
-    readonly_fields = ("source", "layout", "source_key", "frame_count", "has_poses", "status", "progress",
+    readonly_fields = ("source", "layout", "source_key", "frame_count", "has_poses", "sensor", "status", "progress",
                        "status_message", "created_at", "updated_at")
-    actions = ["precompute", "create_tasks"]
+    exclude = ("sensor_profile",)  # shown as the readable "sensor" table, measured, never typed in
+    actions = ["precompute", "create_tasks", "measure_sensor"]
+
+    @admin.display(description="sensor (measured from the frames)")
+    def sensor(self, obj):
+        return profile_html(obj)
 
     @admin.display(description="frames", ordering="frame_count")
     def frames(self, obj):
@@ -221,6 +228,16 @@ class SceneAdmin(admin.ModelAdmin):
         where = "running in the background" if runs_in_process() else "queued for the workers"
         self.message_user(request, f"precompute of {len(scenes)} scene(s) {where}: status and progress show "
                                    "in this list (reload it)")
+
+    @admin.action(description="Measure the sensor profile (beams, field of view, mounting height, range, intensity)")
+    def measure_sensor(self, request, queryset):
+        for scene in queryset:
+            try:
+                profile = measure_scene(scene)
+            except (InputError, OSError) as exc:  # no frames, or a stored point file gone or corrupt
+                self.message_user(request, f"{scene.name}: sensor not measured: {exc}", messages.ERROR)
+            else:
+                self.message_user(request, f"{scene.name}: {profile.summary()}", messages.SUCCESS)
 
     @admin.action(description="Create annotation tasks (frame ranges of the project's size)")
     def create_tasks(self, request, queryset):

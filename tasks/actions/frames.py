@@ -23,6 +23,22 @@ def load_frame_points(frame) -> np.ndarray:
     return np.frombuffer(raw, dtype="<f4").reshape(-1, 4).copy()
 
 
+def context_folder(scene_id: int) -> str:
+    """Where the one-click contexts of a scene's frames are stored (``annotation.contexts``)."""
+    return f"contexts/scene-{scene_id}"
+
+
+def delete_folder(folder: str) -> int:
+    """Delete the files directly in a storage folder (a cache); returns how many."""
+    try:
+        _, names = default_storage.listdir(folder)
+    except (FileNotFoundError, NotADirectoryError):
+        return 0
+    for n in names:
+        default_storage.delete(f"{folder}/{n}")
+    return len(names)
+
+
 def save_file(name: str, payload: bytes) -> str:
     """Save under ``name`` (the storage may pick a free variant); returns the stored name."""
     return default_storage.save(name, ContentFile(payload))

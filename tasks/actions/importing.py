@@ -6,6 +6,9 @@ rows and no stored files behind. Camera images are not part of that key: a scene
 images were there (or before the platform read them) gets them when imported again, each frame's
 missing cameras added, those it has kept (``ImportResult.images_added``).
 
+The scene's sensor profile (``tasks.actions.sensor``) is measured from the points read, before anything
+is written, and stored on the Scene row (a scene imported before profiles gets it when imported again).
+
 Limits (settings ``SANE_MAX_POINTS_PER_FRAME``, ``SANE_MAX_POINT_FILE_BYTES``) are checked before a
 point file is read whole (``import_limits`` -> ``sane.io.ReadLimits``; read folders with
 ``load_for_import``), and a JSON scene may name only files inside its own folder. The import checks
@@ -32,6 +35,7 @@ from sane.payload import encode_payload
 from sane.scene import Scene as EngineScene
 from tasks.actions.frames import points_to_bytes, save_file
 from tasks.actions.image_import import add_missing_images, check_frame_images, store_frame_images
+from tasks.actions.sensor import profile_of_points
 from tasks.models import DontCareRegion, Frame, Project, Proposal, ReferenceBox, Scene
 
 LABEL_MODES = ("reference", "proposals", "ignore")
@@ -141,7 +145,11 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
     key = digest.hexdigest()[:40]
     existing = Scene.objects.filter(project=project, source_key=key).first()
     if existing:
+        if not existing.sensor_profile:  # imported before profiles: measured now, from the same points
+            existing.sensor_profile = profile_of_points(points for _, points, _ in loaded)
+            Scene.objects.filter(pk=existing.pk).update(sensor_profile=existing.sensor_profile)
         return ImportResult(existing, False, existing.name, images_added=add_missing_images(existing, loaded))
+    sensor = profile_of_points(points for _, points, _ in loaded)  # before anything is written
 
     # 2. write files, then rows in one transaction; remove the files if anything fails
     written: list[str] = []
@@ -150,6 +158,7 @@ def import_engine_scene(project: Project, scene: EngineScene, labels: str = "ref
             row = Scene.objects.create(
                 project=project, name=_unique_name(project, scene.scene_id), source=scene.source or scene.scene_id,
                 layout=scene.layout, source_key=key, has_poses=scene.has_poses, frame_count=len(loaded),
+                sensor_profile=sensor,
             )
             for position, (frame, points, images) in enumerate(loaded):
                 written.append(save_file(f"points/scene-{row.pk}/{position:06d}.bin", points_to_bytes(points)))

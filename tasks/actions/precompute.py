@@ -25,6 +25,7 @@ from sane.oneclick import build_context
 from tasks.actions import segmenters
 from tasks.actions.annotation.contexts import precomputed_segmentation, store_frame_context
 from tasks.actions.frames import load_frame_points, save_file
+from tasks.actions.sensor import scene_sensor
 from tasks.models import AnnotationTask, Assignment, Frame, PrecomputeRun, Project, Proposal, Scene
 
 log = logging.getLogger(__name__)
@@ -77,12 +78,14 @@ def precompute_frame(frame_id: int, version: str) -> dict:
     started = time.perf_counter()
     segs = segmenters.segmenters_for_version(frame.scene.project, version)
     points = load_frame_points(frame)
-    result = proposals.propose_frame(points, segmenter=segs.oneclick, scorer=segs.scorer)
+    sensor = scene_sensor(frame.scene)  # the scanner as the scene's frames show it (None: read this frame)
+    result = proposals.propose_frame(points, segmenter=segs.oneclick, scorer=segs.scorer, sensor=sensor)
     seg_blob = gzip.compress(result.class_ids.astype(np.int8).tobytes(), mtime=0)
     seg_name = save_file(f"segmentation/scene-{frame.scene_id}/{frame.index:06d}.seg.gz", seg_blob)
     # the one-click context of the frame, built here once so no click request pays for it
     frame.segmentation_file.name = seg_name
-    store_frame_context(frame, build_context(points, segmentation=precomputed_segmentation(result.class_ids)))
+    store_frame_context(frame, build_context(points, segmentation=precomputed_segmentation(result.class_ids),
+                                             sensor=sensor))
     try:
         with transaction.atomic():
             Proposal.objects.filter(frame=frame, kind=Proposal.Kind.AUTO, model_version=version).delete()

@@ -130,6 +130,10 @@ class Scene(models.Model):
     status = models.CharField(max_length=20, choices=Status.choices, default=Status.IMPORTED)
     progress = models.FloatField(default=0.0, help_text="precompute progress, 0..1")
     status_message = models.TextField(blank=True)
+    sensor_profile = models.JSONField(
+        null=True, blank=True, default=None,
+        help_text="the scanner as the scene's frames show it (sane.sensor.SensorProfile), measured at import; "
+                  "empty for scenes imported before: measure it with the admin action or manage.py measure_sensors")
     created_at = models.DateTimeField(auto_now_add=True)
     updated_at = models.DateTimeField(auto_now=True)
 

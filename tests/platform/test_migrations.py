@@ -80,3 +80,18 @@ def test_boxes_made_before_interpolation_are_not_interpolated():
     back = _migrate([("tasks", "0006_experiments_simulated")])  # and back: the column goes, the box stays
     assert back.get_model("tasks", "Box").objects.get(pk=row.pk).track_id == 0
     _migrate(latest)
+
+
+@pytest.mark.django_db(transaction=True)
+def test_scenes_imported_before_sensor_profiles_have_none():
+    latest = _latest()
+    old = _migrate([("tasks", "0012_project_override_help")])
+    Project, Scene = old.get_model("tasks", "Project"), old.get_model("tasks", "Scene")
+    row = Scene.objects.create(project=Project.objects.create(name="m"), name="s", source="x", layout="json",
+                               source_key="k")
+    new = _migrate(latest)
+    assert new.get_model("tasks", "Scene").objects.get(pk=row.pk).sensor_profile is None  # measure_sensors fills it
+    new.get_model("tasks", "Scene").objects.filter(pk=row.pk).update(sensor_profile={"version": 1, "beams": 64})
+    back = _migrate([("tasks", "0012_project_override_help")])  # and back: the column goes, the scene stays
+    assert back.get_model("tasks", "Scene").objects.get(pk=row.pk).name == "s"
+    _migrate(latest)

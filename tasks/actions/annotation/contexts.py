@@ -2,7 +2,8 @@
 
 One-click and re-fit use a per-frame ``FrameContext`` kept in a small LRU cache. Precompute stores it
 in the default storage (``context_storage_name``), and a process that finds none builds it once and
-stores it, so a first click elsewhere only loads it (``sane.oneclick.store``).
+stores it, so a first click elsewhere only loads it (``sane.oneclick.store``). Every context is built
+with the scene's sensor profile (``tasks.actions.sensor``), when the scene has one.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from sane.oneclick.store import context_from_bytes, context_to_bytes, context_ve
 from sane.segmentation.base import SegmentationResult
 from tasks.actions.annotation import prefetch
 from tasks.actions.annotation.assignment import tool_features
-from tasks.actions.frames import load_frame_points, save_file
+from tasks.actions.frames import context_folder, load_frame_points, save_file
+from tasks.actions.sensor import scene_sensor
 from tasks.models import Assignment, Frame
 
 log = logging.getLogger(__name__)
@@ -70,12 +72,13 @@ def _context_key(frame: Frame) -> tuple:
 def context_storage_name(frame: Frame) -> str:
     """Where the frame's built context is stored: a name derived from the frame's point and
     segmentation files, the engine's context version and the index parameters, so a changed
-    file or engine never reads a stale context."""
+    file or engine never reads a stale context (a scene's profile measured again removes its
+    stored contexts: ``tasks.actions.sensor.measure_scene``)."""
     prm = OneClickParams()
     tag = "|".join([frame.point_file.name, frame.segmentation_file.name or "", context_version(),
                     repr(float(prm.voxel)), repr(float(prm.grow_z_scale))])
     digest = hashlib.sha1(tag.encode()).hexdigest()[:16]
-    return f"contexts/scene-{frame.scene_id}/{frame.index:06d}-{digest}.ctx.npz"
+    return f"{context_folder(frame.scene_id)}/{frame.index:06d}-{digest}.ctx.npz"
 
 
 def store_frame_context(frame: Frame, ctx) -> str | None:
@@ -113,7 +116,7 @@ def load_or_build_context(frame: Frame, store: bool = True):
     segmentation = _stored_segmentation(frame, points.shape[0])
     ctx = _load_stored_context(frame, points, segmentation)
     if ctx is None:
-        ctx = build_context(points, segmentation=segmentation)
+        ctx = build_context(points, segmentation=segmentation, sensor=scene_sensor(frame.scene))
         if store:
             store_frame_context(frame, ctx)
     return ctx
