@@ -11,6 +11,14 @@ than a vehicle (objects vanish from it, slopes stay) and over a wider one; cells
 opened surfaces are ground cells, unless a closing shows them as pits (echoes mirrored under the
 road by glossy cars); every other cell is in-painted from the nearest ground cell, and the map is
 lightly smoothed.
+
+Far away the road is seen only where a ring meets it: a ring at elevation e < 0 meets a flat road
+at ``h / tan(-e)`` for a scanner ``h`` above it, so far out successive rings lie metres apart (11 m
+at 80 m for a Pandar64's 0.17 degree rings, 1.7 m up; 14 m at 50 m for a 32-beam unit). A window
+narrower than that holds no road at all beside a far car, and the car becomes the ground. So each
+cell's windows are at least as wide as the gap between the road rings around it (``road_ring_gap``),
+from the scanner's own ring ladder (``sane.sensor.rings``, read from the frame unless given) and
+its height above the near road; beyond the last ring that meets the road, the widest window.
 """
 
 from __future__ import annotations
@@ -42,6 +50,12 @@ class GroundParams:
     pit_window_cells: int = 3  # closing half-width: fills pits up to 3.5 m across (under a car)
     pit_tol: float = 0.4  # a cell this far below the closed map is a mirrored echo, not road
     smooth_cells: int = 3  # box-filter width of the final smoothing
+    # the windows reach the nearest road ring (see the module docstring): the scanner's ring
+    # elevations (degrees; None: read from the frame's points; an empty tuple: fixed windows) and
+    # its height above the road (metres; None: read from the near road)
+    ring_elevations_deg: tuple[float, ...] | None = None
+    sensor_height: float | None = None
+    max_window_cells: int = 40  # the widest window a ring gap asks (half-width, 20 m at 0.5 m cells)
 
 
 @dataclass
@@ -110,6 +124,48 @@ def _opening(low: np.ndarray, size: int) -> np.ndarray:
                                   mode="nearest")
 
 
+def road_ring_gap(r, ring_elevations_deg, sensor_height: float) -> np.ndarray:
+    """Metres between the two road rings around horizontal range ``r`` (array) on a flat road
+    ``sensor_height`` below the scanner; inf beyond the farthest ring that meets the road (and
+    everywhere when none does)."""
+    r = np.asarray(r, dtype=np.float64)
+    e = np.asarray(ring_elevations_deg, dtype=np.float64).reshape(-1)
+    e = np.sort(e[e < -0.05])  # rings that meet the road, steepest first
+    if e.size == 0:
+        return np.full(r.shape, np.inf)
+    ranges = np.sort(max(float(sensor_height), 0.1) / np.tan(np.deg2rad(-e)))
+    k = np.searchsorted(ranges, r)  # ranges[k - 1] <= r < ranges[k]
+    nearer = np.where(k > 0, ranges[np.maximum(k - 1, 0)], 0.0)
+    farther = np.where(k < ranges.size, ranges[np.minimum(k, ranges.size - 1)], np.inf)
+    return farther - nearer
+
+
+def near_road_height(xyz: np.ndarray, band=(4.0, 15.0)) -> float | None:
+    """The scanner's height above the road from the lowest returns 4-15 m around it (the road
+    beside the car), or None when too few are there."""
+    r = np.hypot(xyz[:, 0], xyz[:, 1])
+    z = xyz[(r >= band[0]) & (r <= band[1]), 2]
+    if z.size < 50:
+        return None
+    return float(-np.percentile(z, 10))
+
+
+WINDOW_STEP = 2.0  # the wider windows go up by this factor: few openings, each cell within 2x of its need
+
+
+def _banded_opening(low: np.ndarray, base: int, need: np.ndarray, widest: int) -> np.ndarray:
+    """The opened map, each cell's window half-width at least ``base`` and its ``need`` (cells):
+    openings at ``base``, twice that, ... up to ``widest``, each cell taking the first that is wide
+    enough (the widest where none is)."""
+    out = _opening(low, 2 * base + 1)
+    half = base
+    while half < widest and np.any(need > half):
+        wider = min(int(np.ceil(half * WINDOW_STEP)), widest)
+        out = np.where(need > half, _opening(low, 2 * wider + 1), out)
+        half = wider
+    return out
+
+
 def estimate_ground(points, params: GroundParams | None = None) -> GroundModel:
     """Build the height map of one frame's points ((N, >=3), LiDAR frame)."""
     p = np.asarray(points)
@@ -148,10 +204,24 @@ def estimate_ground(points, params: GroundParams | None = None) -> GroundModel:
     # one-cell pit instead of spreading the way a plain minimum filter would spread it
     # twice: a vehicle-wide window, and a wide one for places where no road is seen between an
     # object and what stands behind it (there the small window takes a van's sill for the road)
+    rings = prm.ring_elevations_deg
+    if rings is None:
+        from sane.sensor.rings import ring_ladder  # a leaf module (numpy only): no import cycle
+
+        ladder = ring_ladder([xyz])
+        rings = () if ladder is None else tuple(float(v) for v in ladder.elevations_deg)
+    height = prm.sensor_height if prm.sensor_height is not None else near_road_height(xyz)
+    if len(rings):
+        cx = lo[0] + c * (np.arange(nx) + 0.5)
+        cy = lo[1] + c * (np.arange(ny) + 0.5)
+        need = road_ring_gap(np.hypot(cx[:, None], cy[None, :]), rings, height or SENSOR_HEIGHT) / c
+    else:
+        need = np.zeros((nx, ny))
     with np.errstate(invalid="ignore"):
         observed = np.isfinite(low)
         for half, tol in ((prm.window_cells, prm.cell_tol), (prm.wide_window_cells, prm.wide_tol)):
-            observed &= low - _opening(low, 2 * half + 1) < tol
+            opened = _banded_opening(low, half, need, max(prm.max_window_cells, half))
+            observed &= low - opened < tol
         # then pits: echoes mirrored by glossy cars and windows land under the road; a grey
         # closing of the ground cells (objects gone, so they cannot raise it) fills every pit
         # narrower than its window, and a cell far below the closed map is no ground
@@ -168,48 +238,4 @@ def estimate_ground(points, params: GroundParams | None = None) -> GroundModel:
         heights = ndimage.uniform_filter(heights, size=prm.smooth_cells, mode="nearest")
     origin = lo + c / 2.0  # height_at interpolates between cell centres
     return GroundModel(origin, c, heights, observed,
-                       info={"cells": int(observed.sum()), "cell": c})
-
-
-def fit_plane_ransac(xyz, iterations: int = 60, tol: float = 0.08, rng=None):
-    """RANSAC plane a*x + b*y + c*z + d = 0 (c > 0, unit normal) through (N, 3) points.
-
-    Returns (plane (4,), inlier mask) or (None, empty mask) with fewer than 3 points. The best
-    hypothesis is refined by least squares on its inliers.
-    """
-    p = np.asarray(xyz, dtype=np.float64)[:, :3]
-    n = p.shape[0]
-    if n < 3:
-        return None, np.zeros(n, dtype=bool)
-    rng = np.random.default_rng(0) if rng is None else rng
-    idx = rng.integers(0, n, size=(iterations, 3))
-    a, b, cc = p[idx[:, 0]], p[idx[:, 1]], p[idx[:, 2]]
-    normals = np.cross(b - a, cc - a)
-    norm = np.linalg.norm(normals, axis=1)
-    ok = norm > 1e-9
-    if not ok.any():
-        return None, np.zeros(n, dtype=bool)
-    normals = normals[ok] / norm[ok, None]
-    d = -np.einsum("ij,ij->i", normals, a[ok])
-    dist = np.abs(p @ normals.T + d)  # (N, K)
-    score = (dist < tol).sum(axis=0)
-    best = int(np.argmax(score))
-    inliers = dist[:, best] < tol
-    q = p[inliers]
-    centroid = q.mean(axis=0)
-    _, _, vt = np.linalg.svd(q - centroid, full_matrices=False)
-    normal = vt[-1]
-    if normal[2] < 0:
-        normal = -normal
-    plane = np.concatenate([normal, [-normal @ centroid]])
-    inliers = np.abs(p @ plane[:3] + plane[3]) < tol
-    return plane, inliers
-
-
-def plane_height_at(plane, xy) -> np.ndarray:
-    """z of a plane (a, b, c, d) above each (x, y)."""
-    a, b, c, d = np.asarray(plane, dtype=np.float64)
-    q = np.asarray(xy, dtype=np.float64)
-    if abs(c) < 1e-6:
-        raise InputError("a vertical plane has no height")
-    return -(a * q[..., 0] + b * q[..., 1] + d) / c
+                       info={"cells": int(observed.sum()), "cell": c, "rings": len(rings), "sensor_height": height})

@@ -20,7 +20,7 @@ import numpy as np
 
 from sane.boxes import bev_corners, wrap_yaw
 from sane.errors import InputError
-from sane.ground import GroundModel, plane_height_at
+from sane.ground import GroundModel
 from sane.oneclick.context import RangeImage
 from sane.oneclick.heading import orient_box
 from sane.oneclick.lshape import (
@@ -31,6 +31,7 @@ from sane.oneclick.lshape import (
 )
 from sane.oneclick.params import PRINCIPAL_AXIS_CLASSES, SIZE_PRIORS, OneClickParams, SizePrior
 from sane.oneclick.sight import Allowance, floor_to_min, grow_to_prior
+from sane.planes import plane_height_at
 from sane.scene import PEDESTRIAN_CLASSES, VEHICLE_CLASSES
 
 
@@ -241,9 +242,24 @@ def fit_cluster(xyz: np.ndarray, ground: GroundModel, params: OneClickParams,
         solid = all(c in VEHICLE_CLASSES for c, _ in candidates) and not user_size
         allowance = Allowance(rect, ground, visibility, obj_height, max(max_need, 0.0), panels, params, solid)
         bias = params.vehicle_class_bias
+        axes = (0, 1)
+        # seen end-on: only the near face across an axis that runs along the line of sight, no
+        # side along it. The face is the vehicle's width, so its length runs along that axis, away
+        # from the sensor, whatever the space behind the face allowed (far off, no return is no
+        # evidence either way). A face the line of sight meets at a slant is a side seen in part.
+        sight = ((rect.lo + rect.hi) / 2.0) @ rect.axes
+        sight = sight / max(float(np.linalg.norm(sight)), 1e-6)
+        end_on = [k for k in (0, 1) if allowance.end_on[k]
+                  and abs(float(rect.axes[k] @ sight)) >= np.cos(np.deg2rad(params.end_on_max_angle))] \
+            if solid and yaw_hint is None else []
+        if params.end_on_length and len(end_on) == 1:
+            k = end_on[0]
+            if float(rect.extent[1 - k]) <= max(pr.max_width for _, pr in candidates):
+                axes = (k,)
+                diag["end_on"] = True
         for cls, pr in candidates:
             h_cost = _height_cost(obj_height, pr) + bias.get(cls, 0.0) if len(candidates) > 1 else 0.0
-            for length_axis in (0, 1):
+            for length_axis in axes:
                 lo, hi, grown, r_lo, r_hi = grow_to_prior(rect, length_axis, pr, allowance)
                 ext = hi - lo
                 length, width = (ext[0], ext[1]) if length_axis == 0 else (ext[1], ext[0])

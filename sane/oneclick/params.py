@@ -248,6 +248,12 @@ class OneClickParams:
     """Behind a seen near face (in its shadow) the growth stops only where more than this share
     of the samples across the side see through: beams pass a rounded flank and a narrow
     fragment's edge, and through windows; elsewhere any one of them stops it."""
+    end_on_length: bool = True
+    """A vehicle seen end-on (its near face across one axis, no side along it, ``sight``) has its
+    length along that axis, away from the sensor: the face it shows is its width."""
+    end_on_max_angle: float = 30.0
+    """Degrees between that axis and the line of sight at most: a face seen end-on faces the
+    sensor; one the line of sight meets at a slant is part of a side."""
     shadow_side_max: float = 1.0
     """... when the object is seen end-on: no side along that axis shows over this length (m);
     a seen side's end is evidence, and there any sample seen through stops the growth."""

@@ -10,11 +10,12 @@ import numpy as np
 
 from sane.boxes import as_boxes, to_box_frame
 from sane.errors import InputError
-from sane.ground import GroundModel, fit_plane_ransac, plane_height_at
+from sane.ground import GroundModel
 from sane.oneclick.compare import better_fit
 from sane.oneclick.context import RangeImage
 from sane.oneclick.fit import fit_cluster, ground_under
 from sane.oneclick.params import OneClickParams, SizePrior
+from sane.planes import fit_plane_ransac, plane_height_at
 
 
 def _ransac_ground_near(points: np.ndarray, box: np.ndarray):

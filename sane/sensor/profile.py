@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sane.errors import InputError
-from sane.ground import fit_plane_ransac, plane_height_at
+from sane.planes import fit_plane_ransac, plane_height_at
 from sane.sensor.rings import ring_ladder, ring_pattern, ring_spacing
 
 PROFILE_VERSION = 1

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sane.errors import InputError
-from sane.ground import GroundModel, GroundParams, estimate_ground, fit_plane_ransac, plane_height_at
+from sane.ground import GroundModel, GroundParams, estimate_ground
+from sane.planes import fit_plane_ransac, plane_height_at
 from sane.segmentation.base import BACKGROUND, UNKNOWN_FOREGROUND, get_segmenter
 
 
