@@ -5,7 +5,8 @@ A ``sane-scene`` file (UTF-8 JSON)::
     {"format": "sane-scene", "version": 1, "scene_id": "drive_0005",
      "frames": [
        {"frame_id": "000000",                  # required, a string
-        "points": "points/000000.bin",         # required, a file inside the JSON file's folder
+        "points": "points/000000.bin",         # required, a file inside the JSON file's folder, in
+                                               # any read_points format (.bin, .pcd, .las, .laz, ...)
         "points_format": ".bin",               # optional: suffix to read it as (see read_points)
         "index": 0,                            # optional: frame number (default: position)
         "pose": [[4 x 4]] | null,              # optional: world_from_lidar

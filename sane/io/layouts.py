@@ -12,7 +12,11 @@
 - ``kitti-raw``: ``velodyne_points/data/*.bin`` (+ ``tracklet_labels.xml``, ``oxts/data``,
   ``calib_*.txt`` here or in the parent), in ``DIR`` or in its child folders (a date folder of
   drives): one scene per drive, frame index = frame number;
-- ``json``: a ``.json`` file, or the ``sane-scene`` / nuScenes ``boxes.json`` files in ``DIR``.
+- ``json``: a ``.json`` file, or the ``sane-scene`` / nuScenes ``boxes.json`` files in ``DIR``;
+- ``points``: point files of any ``sane.io.pointcloud.SUFFIXES`` format (``.las``/``.laz`` as a
+  sensor tool records them, ``.pcd``, ``.bin``, ``.npy``) directly in ``DIR``: ONE scene named after
+  the folder, a frame per file in name order (frame id: the name without its suffix), no labels,
+  poses or timestamps.
 
 A KITTI camera-2 image present beside a frame with a calibration becomes ``Frame.images`` (camera 2
 of the calib, sized from the file), checked at read time (``sane.io.images.check_image``).
@@ -44,17 +48,17 @@ from sane.io.kitti import (
 )
 from sane.io.limits import ReadLimits
 from sane.io.oxts import imu_to_lidar_poses, oxts_to_imu_poses, read_oxts, read_raw_oxts
-from sane.io.pointcloud import read_points
+from sane.io.pointcloud import SUFFIXES, read_points, suffix_of
 from sane.io.tracklets import read_tracklets
 from sane.scene import Frame, Labels, Scene
 
-LAYOUTS = ("kitti-object", "kitti-tracking", "kitti-raw", "json")
+LAYOUTS = ("kitti-object", "kitti-tracking", "kitti-raw", "json", "points")
 TRACKING_DT = 0.1  # seconds between KITTI frames (10 Hz)
 
 LOOKED_FOR = (
     "velodyne/SSSS/*.bin (KITTI tracking), velodyne/*.bin (KITTI object), "
     "velodyne_points/data/*.bin (KITTI raw), *.json (sane-scene or nuScenes boxes.json), "
-    "in the folder and in its training/ child"
+    f"point files ({', '.join(SUFFIXES)}), in the folder and in its training/ child"
 )
 
 
@@ -76,6 +80,11 @@ def _raw_drives(root: Path) -> list[Path]:
                   if d.is_dir() and _bins(d / "velodyne_points" / "data"))
 
 
+def _point_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.is_file() and suffix_of(p)) \
+        if folder.is_dir() else []
+
+
 def _json_files(root: Path) -> list[Path]:
     out = []
     for p in sorted(root.glob("*.json")):
@@ -94,7 +103,8 @@ def detect_layout(path) -> tuple[str, Path]:
     if p.is_file():
         if p.suffix.lower() == ".json":
             return "json", p
-        raise InputError("not a data folder (a file; only .json scene files are read directly)", p)
+        raise InputError("not a data folder (a file; only .json scene files are read directly, and a "
+                         "folder of point files as one scene)", p)
     if not p.is_dir():
         raise InputError("data folder not found", p)
     for root in (p, p / "training"):
@@ -108,6 +118,8 @@ def detect_layout(path) -> tuple[str, Path]:
             return "kitti-raw", root
         if _json_files(root):
             return "json", root
+        if _point_files(root):
+            return "points", root
     raise InputError(f"no supported data layout found; looked for {LOOKED_FOR}", p)
 
 
@@ -123,6 +135,8 @@ def load_dataset(path, limits: ReadLimits | None = None) -> list[Scene]:
         return [load_kitti_object(root, limits)]
     if layout == "kitti-raw":
         return [load_kitti_raw(d, limits) for d in _raw_drives(root)]
+    if layout == "points":
+        return [load_point_folder(root, limits)]
     if root.is_file():
         return [json_scene.read_json(root, limits)]
     return [json_scene.read_json(p, limits) for p in _json_files(root)]
@@ -155,6 +169,24 @@ def load_kitti_object(root, limits: ReadLimits | None = None) -> Scene:
                             calib=calib, source=str(b),
                             images=_images(kitti_object_image(root, stem, calib))))
     return Scene(name, "kitti-object", frames, source=str(root))
+
+
+def load_point_folder(root, limits: ReadLimits | None = None) -> Scene:
+    """Layout ``points``: a frame per point file of ``root``, in name order, nothing else."""
+    root = Path(root)
+    files = _point_files(root)
+    if not files:
+        raise InputError(f"no point files ({', '.join(SUFFIXES)})", root)
+    frames, seen = [], {}
+    for k, f in enumerate(files):
+        frame_id = f.name[: -len(suffix_of(f))]
+        if frame_id in seen:
+            raise InputError(f"two point files for frame {frame_id!r}: {seen[frame_id]} and {f.name}",
+                             root)
+        seen[frame_id] = f.name
+        frames.append(Frame(root.name, k, frame_id, _loader(f, limits), labels=Labels.empty(),
+                            source=str(f)))
+    return Scene(root.name, "points", frames, source=str(root))
 
 
 def _must(path: Path, what: str) -> Path:

@@ -7,17 +7,22 @@ Formats, chosen by the file name (or ``fmt=``, a suffix to use instead of the fi
   with another name (``columns`` is the float32 values per point, at least 3);
 - ``.npy``: a float array N x >=3 (x, y, z[, intensity, ...]) or a structured array with fields
   x, y, z and intensity/reflectance/i;
-- ``.pcd``: PCL point cloud data, ascii / binary / binary_compressed (``sane.io.pcd``).
+- ``.pcd``: PCL point cloud data, ascii / binary / binary_compressed (``sane.io.pcd``);
+- ``.las`` / ``.laz``: ASPRS LAS 1.0-1.4, plain or LASzip-compressed, scaled coordinates
+  (``sane.io.las``, through laspy and its lazrs backend).
 
 Intensity rule (the result is always in [0, 1]): sources known to be 0-255 (nuScenes 5-column
-files, 8-bit integer PCD fields) are divided by 255, 16-bit integer PCD fields by 65535; any other
-source (KITTI .bin, .npy, float PCD fields) is kept when its maximum is <= 1 and otherwise taken as
-0-255 and divided by 255; finally values are clipped to [0, 1]. A missing intensity is 0.
+files, 8-bit integer PCD fields) are divided by 255, 16-bit integer PCD fields by 65535; LAS/LAZ
+intensity (a 16-bit field that many writers fill with 8-bit values) is divided by 255 when the file's
+largest value is <= 255, else by 65535; any other source (KITTI .bin, .npy, float PCD fields) is kept
+when its maximum is <= 1 and otherwise taken as 0-255 and divided by 255; finally values are clipped
+to [0, 1]. A missing intensity is 0.
 
 Every defect of a file (size, shape, NaN/inf, header, truncation, no points, unknown suffix) raises
 ``InputError`` naming the file; no other exception escapes on bad bytes. ``limits``
 (``sane.io.limits.ReadLimits``, defaults 2,000,000 points and 200 MiB) are checked before the file
-is read whole: the point count from the size (``.bin``), the header (``.pcd``) or the shape (``.npy``).
+is read whole: the point count from the size (``.bin``), the header (``.pcd``, ``.las``/``.laz``) or
+the shape (``.npy``).
 """
 
 from __future__ import annotations
@@ -28,11 +33,12 @@ import os
 import numpy as np
 
 from sane.errors import InputError
-from sane.io import pcd
+from sane.io import las, pcd
 from sane.io.files import atomic_write
 from sane.io.limits import ReadLimits, limits_or_default
 
-SUFFIXES = (".pcd.bin", ".bin", ".npy", ".pcd")
+_F32_MAX = float(np.finfo(np.float32).max)  # larger coordinates would turn into inf
+SUFFIXES = (".pcd.bin", ".bin", ".npy", ".pcd", *las.SUFFIXES)
 
 
 def suffix_of(path) -> str:
@@ -56,10 +62,12 @@ def normalise_intensity(raw: np.ndarray, scale_255: bool = False, dtype=None) ->
 def _finish(xyz, intensity, path, drop_nonfinite: bool) -> np.ndarray:
     xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
     intensity = np.asarray(intensity, dtype=np.float64).reshape(-1)
-    ok = np.isfinite(xyz).all(axis=1) & np.isfinite(intensity)
+    with np.errstate(invalid="ignore"):  # NaN compares False: counted as not finite
+        ok = (np.abs(xyz) <= _F32_MAX).all(axis=1) & np.isfinite(intensity)
     if not ok.all():
         if not drop_nonfinite:
-            raise InputError(f"{int((~ok).sum())} point(s) hold NaN or inf values", path)
+            raise InputError(f"{int((~ok).sum())} point(s) hold NaN or inf values (or coordinates "
+                             "beyond float32)", path)
         xyz, intensity = xyz[ok], intensity[ok]
     if xyz.shape[0] == 0:
         raise InputError("point cloud holds no points", path)
@@ -158,7 +166,8 @@ def read_points(path, *, columns: int | None = None, fmt: str | None = None,
     """Read a point file into float32 (N, 4) x, y, z, intensity in [0, 1].
 
     ``columns``: float32 values per point of a ``.bin`` file (default 4, or 5 for ``.pcd.bin``).
-    ``fmt``: a suffix (``".bin"``, ``".pcd.bin"``, ``".npy"``, ``".pcd"``) overriding the name.
+    ``fmt``: a suffix (one of ``SUFFIXES``: ``".bin"``, ``".pcd.bin"``, ``".npy"``, ``".pcd"``,
+    ``".las"``, ``".laz"``) overriding the name.
     ``drop_nonfinite``: drop points holding NaN/inf (PCL's "invalid point") instead of refusing.
     ``limits``: the most points and file bytes accepted (default ``ReadLimits()``), checked first.
     """
@@ -177,6 +186,9 @@ def read_points(path, *, columns: int | None = None, fmt: str | None = None,
     if suffix == ".npy":
         with np.errstate(all="ignore"):  # odd dtypes cast to NaN/inf, which _finish reports
             return _read_npy(path, drop_nonfinite, limits)
+    if suffix in las.SUFFIXES:
+        xyz, intensity = las.read_las(path, limits)
+        return _finish(xyz, intensity, path, drop_nonfinite)
     xyz, raw, dtype = pcd.read_pcd(path, limits)
     return _finish(xyz, _norm_keep_nan(raw, dtype), path, drop_nonfinite)
 
@@ -199,7 +211,8 @@ def as_points(points, path=None) -> np.ndarray:
 
 def write_points(path, points) -> None:
     """Write (N, 4) points as ``.bin`` (KITTI N x 4), ``.pcd.bin`` (nuScenes N x 5, intensity
-    x 255, ring 0), ``.npy`` (float32 N x 4) or ``.pcd`` (binary), chosen by the name."""
+    x 255, ring 0), ``.npy`` (float32 N x 4), ``.pcd`` (binary) or ``.las`` / ``.laz`` (1 mm
+    coordinates, intensity x 255; ``sane.io.las``), chosen by the name; atomically."""
     path = os.fspath(path)
     pts = as_points(points, path)
     suffix = suffix_of(path)
@@ -214,6 +227,8 @@ def write_points(path, points) -> None:
         atomic_write(path, buf.getvalue())
     elif suffix == ".pcd":
         atomic_write(path, pcd.encode_pcd(pts, "binary"))
+    elif suffix in las.SUFFIXES:
+        atomic_write(path, las.encode_las(pts, compress=suffix == ".laz", path=path))
     else:
         raise InputError(f"cannot write points to this name (use one of {', '.join(SUFFIXES)})",
                          path)

@@ -102,7 +102,7 @@ def _broken_docs():
     d = _doc(); d["frames"][0]["boxes"][0]["track_id"] = "x"; yield d, "track_id"  # noqa: E702
     d = _doc(); d["frames"][0]["pose"] = [[1, 0], [0, 1]]; yield d, "4x4"  # noqa: E702
     d = _doc(); d["frames"][0]["timestamp"] = "noon"; yield d, "timestamp"  # noqa: E702
-    d = _doc(); d["frames"][0]["points_format"] = ".las"; yield d, "points_format"  # noqa: E702
+    d = _doc(); d["frames"][0]["points_format"] = ".ply"; yield d, "points_format"  # noqa: E702
     d = _doc(); d["frames"][0]["boxes"] = {"box": 1}; yield d, "list"  # noqa: E702
     d = _doc(); d["frames"][0] = 7; yield d, "object"  # noqa: E702
 
