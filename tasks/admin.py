@@ -53,7 +53,8 @@ LABEL_CHOICES = {
 
 
 class ImportForm(forms.Form):
-    path = forms.CharField(required=False, help_text="a data folder or JSON scene file on the server")
+    path = forms.CharField(required=False, help_text="a data folder (KITTI, JSON scenes, or point files such as "
+                                                     ".las/.laz) or a JSON scene file on the server")
     labels = forms.ChoiceField(choices=[(m, LABEL_CHOICES.get(m, m)) for m in LABEL_MODES], initial="reference",
                                widget=forms.RadioSelect,
                                help_text="what the boxes that come with the data become")

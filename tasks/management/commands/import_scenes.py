@@ -12,7 +12,8 @@ from tasks.models import Project
 
 
 class Command(BaseCommand):
-    help = ("Import scenes from data folders the engine reads (KITTI object / tracking / raw, JSON scene) "
+    help = ("Import scenes from data folders the engine reads (KITTI object / tracking / raw, JSON scene, a "
+            "folder of point files: .las/.laz, .pcd, .bin, .npy) "
             "or synthetic ones. Re-importing the same data is a no-op; a broken scene is stored not at all. "
             "Frames over SANE_MAX_POINTS_PER_FRAME points or SANE_MAX_POINT_FILE_BYTES bytes are refused, "
             "and so is a JSON scene naming a file outside its folder.")
