@@ -11,6 +11,7 @@ from django.utils.html import format_html
 
 from sane.errors import InputError
 from sane.synthetic import SyntheticConfig, make_scene
+from tasks.actions.annotation import scene_frame_note
 from tasks.actions.experiments import apply_to_tasks
 from tasks.actions.importing import LABEL_MODES, import_scenes, load_for_import
 from tasks.actions.segmenters import active_model
@@ -195,9 +196,13 @@ class SceneAdmin(admin.ModelAdmin):
     list_display = ("name", "project", "layout", "frames", "state", "updated_at")
     list_filter = ("project", "layout", "status", "has_poses")
     search_fields = ("name", "source")
-    readonly_fields = ("source", "layout", "source_key", "frame_count", "has_poses", "status", "progress",
-                       "status_message", "created_at", "updated_at")
+    readonly_fields = ("source", "layout", "source_key", "frame_count", "has_poses", "motion_frame", "status",
+                       "progress", "status_message", "created_at", "updated_at")
     actions = ["precompute", "create_tasks"]
+
+    @admin.display(description="tracked in")
+    def motion_frame(self, obj):
+        return scene_frame_note(obj)
 
     @admin.display(description="frames", ordering="frame_count")
     def frames(self, obj):

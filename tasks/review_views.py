@@ -19,6 +19,7 @@ from django.views.decorators.http import require_POST
 from sane.errors import InputError
 from tasks import qa
 from tasks.actions import qa as qa_actions
+from tasks.actions.annotation import scene_frame
 from tasks.configurations import configuration_name
 from tasks.models import AnnotationTask, Annotator, Box, ConsensusBox, Frame, Project, ReferenceBox
 from tasks.reports import FORMATS, build_report, to_html_fragment
@@ -225,6 +226,7 @@ def task_review(request, pk: int):
         "data_url": reverse("review:frame_data", args=[task.pk, index]),
         "points_url": reverse("review:frame_points", args=[frame.pk]),
         "consensus_gold": (report.data.get("consensus_gold") or {}) if report else {},
+        "motion_frame": scene_frame(task.scene),
     }
     return render(request, "review/task.html", context)
 

@@ -24,6 +24,8 @@ Details this module decides:
 - Histories: every earlier frame (with points) where the track has a reference box, with that
   frame's pose and time (``Frame.timestamp``, else frame number / 10 Hz).
 - ``guided_ms_per_box``: wall time of the guided ``track_next_frame`` calls / boxes they carried.
+- ``frame``: where the trackers worked: ``world`` (every scene has ego poses), ``sensor`` (none
+  has: e.g. the aiMotive sample; the ego's motion shows as the objects'), or ``mixed``.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from sane.iou import bev_iou_paired
 from sane.metrics import per_class_summary, simulated_click, summarize_ious
 from sane.oneclick import build_context, one_click
 from sane.scene import SCORED_CLASSES
-from sane.tracking import METHODS, Observation, TrackingParams, track_next_frame
+from sane.tracking import METHODS, SENSOR, WORLD, Observation, TrackingParams, track_next_frame
 
 _NO_BOX = np.array([1e6, 1e6, 0.0, 0.1, 0.1, 0.1, 0.0])  # far from everything: IoU 0
 FRAME_PERIOD = 0.1  # s: KITTI's 10 Hz, used when frames carry no timestamps
@@ -209,8 +211,10 @@ def run(args) -> dict:
         for f in data.frames:
             f.drop_points()
 
+    posed = {bool(s.has_poses) for s in scenes}
     result = {"pairs": len(classes[1]), "steps": steps, "chains_K": len(classes[steps]),
-              "start": args.start, "methods": {}, "horizons": {}, "per_class_1": {}}
+              "start": args.start, "frame": "mixed" if len(posed) > 1 else (WORLD if posed == {True} else SENSOR),
+              "methods": {}, "horizons": {}, "per_class_1": {}}
     if args.start == "oneclick":
         result["oneclick_started"] = started
         result["oneclick_tried"] = tried

@@ -9,11 +9,13 @@ boxes never move and still block the others.
 Beyond one step: ``carry_to_end`` (frame by frame, forward or backward, until each track stops,
 with the reason), ``interpolate_boxes`` (fill the frames between two keyframes), and one size per
 track (``track_size``, ``apply_track_size``); a new box of a track takes its front from the track's
-other boxes (``track_front``).
+other boxes (``track_front``). Without ego poses all of it runs in the sensor frame, and says so
+(``motion_frame``, ``sane.tracking.egoframe``).
 """
 
 from sane.tracking.backtrack import backtrack, resample_path
 from sane.tracking.carry import STOP_REASONS, CarryResult, carry_to_end
+from sane.tracking.egoframe import SENSOR, WORLD, motion_frame
 from sane.tracking.front import track_front
 from sane.tracking.guided import METHODS, StepInfo, guide_boxes, motion_only, track_next_frame
 from sane.tracking.heading import fit_heading, travel_heading
@@ -26,7 +28,9 @@ from sane.tracking.size import apply_track_size, box_point_counts, track_size
 
 __all__ = [
     "METHODS",
+    "SENSOR",
     "STOP_REASONS",
+    "WORLD",
     "CarryResult",
     "InterpolationResult",
     "MotionModel",
@@ -44,6 +48,7 @@ __all__ = [
     "guide_boxes",
     "interpolate_boxes",
     "interpolate_path",
+    "motion_frame",
     "motion_only",
     "predict_boxes",
     "predict_tracks",

@@ -14,7 +14,9 @@ stop, and that step's box is not kept:
 - ``end``: the frames ran out first.
 
 Frames are consumed lazily (a generator that loads points on demand works), and the carry stops
-reading once every track has stopped.
+reading once every track has stopped. Without a pose on the start frame, on a frame visited or in
+the history, the carry runs in the sensor frame (``sane.tracking.egoframe``; the result's ``frame``
+says which).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from sane.boxes import as_boxes
 from sane.errors import InputError
+from sane.tracking.egoframe import SENSOR, WORLD, has_pose
 from sane.tracking.guided import METHODS, track_next_frame
 from sane.tracking.history import Observation, as_track
 from sane.tracking.params import TrackingParams
@@ -45,6 +48,7 @@ class CarryResult:
     stopped_at: np.ndarray  # (M,) index s of the frame where the track stopped (S if "end")
     frames: int = 0  # frames visited (S)
     extra: dict = field(default_factory=dict)
+    frame: str = SENSOR  # "world": every pose involved was known (ego motion taken out); else "sensor"
 
     def track_boxes(self, m: int) -> np.ndarray:
         """(carried[m], 7) the kept boxes of track ``m``, in the order the frames were visited."""
@@ -109,11 +113,13 @@ def carry_to_end(
     prev = start.copy()
     pose_prev, time_prev = pose_start, time_start
     seen: list[list[int]] = [[] for _ in range(m)]
+    posed = has_pose(pose_start) and all(has_pose(o.pose) for h in hist for o in h)
     s = 0
     for frame in frames:
         if not active.any() or (max_frames is not None and s >= int(max_frames)):
             break
         points, pose, time, obstacles = _frame_fields(frame)
+        posed = has_pose(pose) and posed
         idx = np.flatnonzero(active)
         boxes, info = track_next_frame(
             prev[idx], [hist[i] for i in idx], points, pose_prev, pose, params, method=method,
@@ -145,7 +151,8 @@ def carry_to_end(
         if stopped_at[i] < 0:
             stopped_at[i] = s
             messages[i] = f"carried through all {s} frames"
-    return CarryResult(boxes_out, counts_out, carried, reasons, messages, stopped_at, s)
+    return CarryResult(boxes_out, counts_out, carried, reasons, messages, stopped_at, s,
+                       frame=WORLD if posed else SENSOR)
 
 
 def _stop(box, info, k: int, seen: list[int], params: TrackingParams, method: str):

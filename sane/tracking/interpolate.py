@@ -1,7 +1,8 @@
 """Keyframe interpolation: the worker fixes an object on frames a and b, the tool fills between.
 
 The fill works in the world frame (every frame's pose, world_from_lidar, takes the ego motion
-out): the motion model with the two keyframes as its observations is a constant velocity and
+out), or in the sensor frame when any frame a..b has no pose (``sane.tracking.egoframe``; the
+result's ``frame`` says which): the motion model with the two keyframes as its observations is a constant velocity and
 constant yaw rate between them, so each frame between gets the box at its time on that path.
 Each filled box is then refined by the guided search on its own frame's points (greedy search,
 backtracking against the other boxes, heading fit, refinement, blend; ``guide_boxes``) with a
@@ -20,6 +21,7 @@ import numpy as np
 
 from sane.boxes import as_boxes, transform_boxes, wrap_yaw
 from sane.errors import InputError
+from sane.tracking.egoframe import SENSOR, motion_frame
 from sane.tracking.guided import guide_boxes
 from sane.tracking.motion import Prediction
 from sane.tracking.params import TrackingParams
@@ -35,6 +37,7 @@ class InterpolationResult:
     path: np.ndarray  # (F, M, 7) the motion model's boxes before the search (LiDAR frames)
     sizes: np.ndarray  # (M, 3) the size given to every box of each track
     counts: np.ndarray  # (F, M) points in each filled box after the search (-1: not searched)
+    frame: str = SENSOR  # the frame the path ran in: "world" (every frame a..b had a pose) or "sensor"
 
 
 def _poses(poses, f: int):
@@ -43,12 +46,12 @@ def _poses(poses, f: int):
     poses = list(poses)
     if len(poses) != f:
         raise InputError(f"interpolation needs {f} poses (frames a..b), got {len(poses)}")
-    if any(p is None for p in poses):
-        return [None] * f  # one missing pose: the whole fill runs in the sensor frame
-    out = [np.asarray(p, dtype=np.float64) for p in poses]
-    if any(p.shape != (4, 4) for p in out):
-        raise InputError("poses must be 4x4 world_from_lidar matrices")
-    return out
+    try:
+        if motion_frame(poses) == SENSOR:
+            return [None] * f  # one missing pose: the whole fill runs in the sensor frame
+    except InputError:
+        raise InputError("poses must be finite 4x4 world_from_lidar matrices") from None
+    return [np.asarray(p, dtype=np.float64) for p in poses]
 
 
 def _times(times, f: int, dt: float) -> np.ndarray:
@@ -178,7 +181,8 @@ def interpolate_boxes(
     interp = np.zeros((f, m), dtype=bool)
     interp[1:-1] = True
     boxes[0], boxes[-1] = a, b
-    return InterpolationResult(boxes, interp, guess, sizes, counts_out)
+    frame = motion_frame(_poses(poses, f))
+    return InterpolationResult(boxes, interp, guess, sizes, counts_out, frame)
 
 
 def _path_velocity(path: np.ndarray, pose, t: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ import { ApiError, Api } from "../common/api.js";
 import { wrapYaw } from "../common/geometry.js";
 import { bindToolbar, Keys, runAction } from "./actions.js";
 import { CameraDock } from "./camera_panel.js";
-import { Frames } from "./frames.js";
+import { Frames, showPoseNote } from "./frames.js";
 import { hintLine } from "./hotkeys.js";
 import { Interactions } from "./interact.js";
 import { Proposals } from "./proposals.js";
@@ -99,6 +99,7 @@ export class App {
     this.trackers = this.info.trackers || ["copy"];
     for (const el of document.querySelectorAll("[data-feature]")) el.hidden = !this.features.has(el.dataset.feature);
     for (const el of document.querySelectorAll("[data-without]")) el.hidden = this.features.has(el.dataset.without);
+    showPoseNote(this.info, this.trackers);
     this.settings = { ...this.info.settings };
     this.ontology = this.info.ontology;
     this.lastClass = this.ontology.includes("Car") ? "Car" : this.ontology[0];

@@ -2,12 +2,28 @@
 // between frames, the frame chips, and carrying boxes with the tracker: → to the next frame, ← to the
 // previous one (the boxes missing there), T here again, Shift+→ / Shift+← to the end / start of the
 // task (each track until it stops, and the tool says where and why).
+//
+// A scene without ego poses is tracked, carried and interpolated in the sensor frame (the server
+// says so in info.motion_frame and in each answer's `frame`): the sidebar says it once, and each
+// carry's report and interpolation again, so a worker knows why a carried box may lag its object.
 
 import { NetworkError } from "../common/api.js";
 import { PointIndex } from "../common/geometry.js";
 import { decodePayload } from "../common/payload.js";
 import { newUid, sameState, stateOf } from "./store.js";
 import { $, busy, toast } from "./ui.js";
+
+export const SENSOR_FRAME_NOTE = "No ego poses in this scene: boxes are carried and interpolated in the sensor frame, "
+  + "so the car's own motion shows as the objects' motion. Check each carried box.";
+export const SENSOR_FRAME_SHORT = "no ego poses: carried in the sensor frame";
+
+// The sidebar's note, where a tracker that moves boxes is offered on a scene without poses.
+export function showPoseNote(info, trackers) {
+  const el = $("pose-note");
+  const moves = (trackers || []).some((t) => t !== "copy");
+  el.textContent = SENSOR_FRAME_NOTE;
+  el.hidden = !(moves && info.motion_frame === "sensor");
+}
 
 export class Frames {
   constructor(app) {
@@ -235,7 +251,9 @@ export class Frames {
       }
       list.appendChild(li);
     }
-    $("carry-note").textContent = `${res.direction === "forward" ? "→" : "←"} from frame ${res.from_frame} (${res.method})${note}`;
+    const where = res.frame === "sensor" && res.method !== "copy" ? ` · ${SENSOR_FRAME_SHORT}` : "";
+    $("carry-note").textContent = `${res.direction === "forward" ? "→" : "←"} from frame ${res.from_frame} (${res.method})${where}${note}`;
+    $("carry-note").dataset.frame = res.frame || "";
     $("carry-panel").hidden = false;
   }
 

@@ -33,6 +33,7 @@ window.saneTool = {
     joinTrack: app.joinTrack,
     history_top: app.history.done.length ? app.history.done[app.history.done.length - 1].label : "",
     carryReport: app.frames.lastReport || null,
+    motionFrame: app.info ? app.info.motion_frame : null,
     boxes: app.store.allLive().map((b) => ({ uid: b.uid, frame: b.frame, track_id: b.track_id, class_name: b.class_name,
                                                source: b.source, locked: b.locked, interpolated: !!b.interpolated,
                                                version: b.version, box: b.box })),

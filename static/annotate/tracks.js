@@ -84,8 +84,9 @@ export class TrackTools {
     const frames = results.map((r) => `${r.from_frame}–${r.to_frame}`).join(" and ");
     app.writeAll(`interpolate track #${sel.track_id} (frames ${frames})`, changes);
     if (changes.length) app.action("carry", null, { op: "interpolate", method, boxes: changes.length });
+    const sensor = results.some((r) => r.frame === "sensor") ? " No ego poses: interpolated in the sensor frame." : "";
     toast(`${changes.length} box(es) interpolated between keyframes ${frames} (dashed until you check them: edit, or Shift+K confirms)`
-      + `${kept ? `; ${kept} of your boxes kept` : ""}.`, "", 6000);
+      + `${kept ? `; ${kept} of your boxes kept` : ""}.${sensor}`, "", 6000);
     app.refresh();
   }
 

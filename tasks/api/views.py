@@ -78,6 +78,7 @@ def assignment_payload(request, assignment) -> dict:
         "writable": act.is_open(assignment),
         "scene": assignment.task.scene.name,
         "project": assignment.task.scene.project.name,
+        "motion_frame": act.scene_frame(assignment.task.scene),
         "frame_start": assignment.task.frame_start,
         "frame_end": assignment.task.frame_end,
         "frames": [{"index": f.index, "frame_id": f.frame_id, "timestamp": f.timestamp, "point_count": f.point_count,

@@ -56,6 +56,8 @@ from tasks.actions.annotation.engine import (
     one_click_at,
     oneclick_params,
     refit_box,
+    scene_frame,
+    scene_frame_note,
     track_to_next,
     tracking_params,
 )
@@ -88,5 +90,5 @@ __all__ = [
     "clean_events", "record_events", "SETTING_RULES", "TRACKERS", "clean_settings", "default_settings",
     "save_tool_settings", "tool_settings", "submit", "IDLE_AFTER_S", "active_seconds", "object_times",
     "timing_summary", "warm_frame", "check_track_size", "clean_pixel", "frame_image_for", "image_click_at",
-    "image_of",
+    "image_of", "scene_frame", "scene_frame_note",
 ]

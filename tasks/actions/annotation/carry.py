@@ -37,6 +37,8 @@ from tasks.actions.annotation.engine import (
     clean_direction,
     clean_track_boxes,
     frame_points,
+    frame_pose,
+    scene_frame,
     track_history,
     tracking_params,
 )
@@ -94,9 +96,11 @@ def carry_to_task_end(assignment: Assignment, from_index: int, boxes: list[dict]
     the same track (``annotated``: the annotator's box is kept, the carry does not go past it), or
     where the request's time ran out (``limit``). The stored boxes of the other tracks on each frame
     are obstacles the carried boxes keep off. ``copy`` copies the boxes unchanged (every
-    configuration may); ``motion`` and ``guided`` need their tracker.
+    configuration may); ``motion`` and ``guided`` need their tracker. A scene without poses is
+    carried in the sensor frame (``scene_frame``).
 
-    Returns {"from_frame", "direction", "method", "frames": [{"frame", "boxes": [{track_id, box}]}]
+    Returns {"from_frame", "direction", "method", "frame" ("world" | "sensor"), "frames": [{"frame",
+    "boxes": [{track_id, box}]}]
     (in carry order, only frames that got a box), "tracks": [{"track_id", "carried", "last_frame",
     "stopped_at", "reason", "message"}], "ms"}; nothing is stored.
     """
@@ -146,7 +150,6 @@ def carry_to_task_end(assignment: Assignment, from_index: int, boxes: list[dict]
             carried_boxes[:visited] = start[None]
         else:
             params = tracking_params(assignment)
-            poses = src.scene.has_poses
             deadline = started + limits["carry_max_seconds"]
             obstacles = _obstacles(assignment, [by_index[i].pk for i in indices], track_ids)
             timed_out = [False]
@@ -158,12 +161,12 @@ def carry_to_task_end(assignment: Assignment, from_index: int, boxes: list[dict]
                         return
                     f = by_index[i]
                     obst = obstacles[f.pk]
-                    yield {"points": (lambda f=f: frame_points(f)), "pose": f.pose_array() if poses else None,
+                    yield {"points": (lambda f=f: frame_points(f)), "pose": frame_pose(f),
                            "time": _frame_time(f, params.dt), "obstacles": obst if obst.shape[0] else None}
 
             run = [k for k in range(m) if cut[k] > 0]  # a track with a box on the first frame already stays
             history = track_history(assignment, [track_ids[k] for k in run], src, step, params)
-            result = carry_to_end(start[run], frames(), history=history, pose_start=src.pose_array() if poses else None,
+            result = carry_to_end(start[run], frames(), history=history, pose_start=frame_pose(src),
                                   time_start=_frame_time(src, params.dt), params=params, method=method)
             visited = result.frames
             carried_boxes[:visited, run] = result.boxes
@@ -196,10 +199,11 @@ def carry_to_task_end(assignment: Assignment, from_index: int, boxes: list[dict]
                        "reason": reasons[k], "message": messages[k]})
     frames_out = [{"frame": indices[s], "boxes": b} for s, b in enumerate(per_frame) if b]
     ms = round((time.perf_counter() - started) * 1000.0, 2)
+    where = scene_frame(src.scene)
     _record(assignment, "carry", src, data={"method": method, "direction": name, "boxes": m, "frames": visited,
-                                            "created": sum(t["carried"] for t in tracks), "ms": ms})
-    return {"from_frame": src.index, "direction": name, "method": method, "frames": frames_out, "tracks": tracks,
-            "ms": ms}
+                                            "created": sum(t["carried"] for t in tracks), "ms": ms, "frame": where})
+    return {"from_frame": src.index, "direction": name, "method": method, "frame": where, "frames": frames_out,
+            "tracks": tracks, "ms": ms}
 
 
 def interpolate_track(assignment: Assignment, from_index: int, to_index: int, track_id, box_a, box_b,
@@ -207,13 +211,14 @@ def interpolate_track(assignment: Assignment, from_index: int, to_index: int, tr
     """The boxes of track ``track_id`` on the frames strictly between keyframes ``from_index`` and
     ``to_index`` (either order), from its keyframe boxes ``box_a`` (on ``from_index``) and ``box_b``
     (on ``to_index``): the engine's ``interpolate_boxes`` in the world frame (the frames' poses and
-    times), ``motion`` the path alone, ``guided`` refined by the guided search on each frame's
-    points, off the stored boxes of the other tracks there. One size for all: the track's, from the
-    keyframe that holds more points (guided) or the nearer one (motion).
+    times; the sensor frame when the scene has no poses), ``motion`` the path alone, ``guided``
+    refined by the guided search on each frame's points, off the stored boxes of the other tracks
+    there. One size for all: the track's, from the keyframe that holds more points (guided) or the
+    nearer one (motion).
 
-    Returns {"track_id", "from_frame", "to_frame", "method", "size", "boxes": [{"frame", "box"}]
-    (by rising frame), "ms"}; nothing is stored (the tool creates them marked ``interpolated``,
-    and never over a box the annotator made).
+    Returns {"track_id", "from_frame", "to_frame", "method", "frame" ("world" | "sensor": where the
+    path ran), "size", "boxes": [{"frame", "box"}] (by rising frame), "ms"}; nothing is stored (the
+    tool creates them marked ``interpolated``, and never over a box the annotator made).
     """
     allowed = tuple(t for t in INTERPOLATION_METHODS if t in tool_trackers(assignment))
     if method is None:
@@ -238,7 +243,7 @@ def interpolate_track(assignment: Assignment, from_index: int, to_index: int, tr
     if len(rows) != between + 2:
         raise InputError(f"frames {fa.index}-{fb.index} are not all in this scene")
     params = tracking_params(assignment)
-    poses = [f.pose_array() for f in rows] if fa.scene.has_poses else None
+    poses = [frame_pose(f) for f in rows] if fa.scene.has_poses else None
     times = [_frame_time(f, params.dt) for f in rows]
     inner = rows[1:-1]
     points = keyframe_points = obstacles = None
@@ -252,9 +257,9 @@ def interpolate_track(assignment: Assignment, from_index: int, to_index: int, tr
     out = [{"frame": f.index, "box": _box_list(result.boxes[k + 1, 0])} for k, f in enumerate(inner)]
     ms = round((time.perf_counter() - started) * 1000.0, 2)
     _record(assignment, "interpolate", fa, data={"method": method, "track_id": track_id, "to": fb.index,
-                                                 "boxes": len(out), "ms": ms})
+                                                 "boxes": len(out), "ms": ms, "frame": result.frame})
     return {"track_id": track_id, "from_frame": fa.index, "to_frame": fb.index, "method": method,
-            "size": [float(v) for v in result.sizes[0]], "boxes": out, "ms": ms}
+            "frame": result.frame, "size": [float(v) for v in result.sizes[0]], "boxes": out, "ms": ms}
 
 
 def track_size_of(assignment: Assignment, boxes: list[dict], best: int | None = None) -> dict:
@@ -262,8 +267,10 @@ def track_size_of(assignment: Assignment, boxes: list[dict], best: int | None = 
     once) are ranked by the stored points inside them (``box_point_counts``), then by range, and
     the size is the median over the ``best`` (default 3) best of them (``sane.tracking.track_size``).
 
-    Returns {"size", "boxes": [{"frame", "box", "points"}] (each box with that size, its bottom
-    kept), "ms"}; nothing is stored. Part of guided tracking (the ``guided`` feature).
+    Returns {"size", "frame", "boxes": [{"frame", "box", "points"}] (each box with that size, its
+    bottom kept), "ms"}; nothing is stored. Part of guided tracking (the ``guided`` feature). A size
+    needs no pose (it is the same in every frame; each box is ranked in its own sensor frame):
+    ``frame`` names the scene's frame (``scene_frame``), as the other track answers do.
     """
     require_feature(assignment, "guided", "The track's size from its best-seen frames (part of guided tracking)")
     cap = carry_limits()["track_size_max_boxes"]
@@ -282,6 +289,6 @@ def track_size_of(assignment: Assignment, boxes: list[dict], best: int | None = 
     ms = round((time.perf_counter() - started) * 1000.0, 2)
     _record(assignment, "track_size", None, data={"boxes": len(frames), "size": [round(float(v), 3) for v in size],
                                                   "ms": ms})
-    return {"size": [float(v) for v in size],
+    return {"size": [float(v) for v in size], "frame": scene_frame(frames[0].scene),
             "boxes": [{"frame": f.index, "box": _box_list(resized[k]), "points": int(counts[k])}
                       for k, f in enumerate(frames)], "ms": ms}

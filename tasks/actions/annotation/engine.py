@@ -15,6 +15,8 @@ from django.conf import settings
 from sane.errors import InputError
 from sane.oneclick import OneClickParams, estimate_height, one_click, refit_keep_better
 from sane.tracking import (
+    SENSOR,
+    WORLD,
     Observation,
     TrackingParams,
     apply_track_size,
@@ -38,23 +40,51 @@ def oneclick_params(assignment: Assignment, overrides: dict | None = None):
     return OneClickParams.from_dict(data)
 
 
+def scene_frame(scene) -> str:
+    """The frame the scene's tracks are related in across frames: ``"world"`` with an ego pose on
+    every frame (``Scene.has_poses``), else ``"sensor"`` (``sane.tracking.egoframe``): tracking,
+    carries, interpolation and a track's front then run in the sensor frame, and every answer of
+    theirs says so."""
+    return WORLD if scene.has_poses else SENSOR
+
+
+FRAME_NOTES = {
+    WORLD: "world frame: every frame has an ego pose, so the ego's own motion is taken out of tracking, "
+           "carries and interpolation",
+    SENSOR: "sensor frame: no ego poses, so tracking, carries and interpolation work in the sensor frame and "
+            "the ego's own motion shows as the objects' motion",
+}
+
+
+def scene_frame_note(scene) -> str:
+    """``scene_frame`` in a sentence, for the admin's and the review's scene pages."""
+    return FRAME_NOTES[scene_frame(scene)]
+
+
+def frame_pose(frame: Frame):
+    """The frame's pose where its scene has poses on every frame, else None: a scene with some
+    frames posed runs wholly in the sensor frame, never half in the world."""
+    return frame.pose_array() if frame.scene.has_poses else None
+
+
 def track_boxes_elsewhere(assignment: Assignment, track_id: int, frame_index: int):
-    """((T, 7) boxes, their T frames' poses (None where a frame has none)) of track ``track_id`` on
-    the assignment's other frames: what a one-click in a sequence learns from (no points are read,
-    so it stays fast)."""
+    """((T, 7) boxes, their T frames' poses (None where the scene has no poses, ``frame_pose``)) of
+    track ``track_id`` on the assignment's other frames: what a one-click in a sequence learns from
+    (no points are read, so it stays fast)."""
     rows = list(Box.objects.filter(assignment=assignment, deleted=False, track_id=track_id)
-                .exclude(frame__index=frame_index).select_related("frame"))
-    return np.array([r.as_array() for r in rows]).reshape(-1, 7), [r.frame.pose_array() for r in rows]
+                .exclude(frame__index=frame_index).select_related("frame__scene"))
+    return np.array([r.as_array() for r in rows]).reshape(-1, 7), [frame_pose(r.frame) for r in rows]
 
 
 def one_click_at(assignment: Assignment, frame_index: int, click, overrides: dict | None = None,
                  track_id=None) -> dict:
     """The engine's one-click on a stored frame: {ok, reason, box, class_name, point_count, ms,
-    track_size, track_front}. ``track_id``: the object already has this track (in a sequence): the
-    box gets the track's size (its bottom kept) and the track's front (``sane.tracking.track_front``:
-    turned by pi when it ran against the track's other boxes, in the world frame); ``track_size``
-    answers the size and ``track_front`` "turned" or "kept", both None when no track is named or the
-    track has no other box (one-click's own box)."""
+    track_size, track_front, frame}. ``track_id``: the object already has this track (in a sequence):
+    the box gets the track's size (its bottom kept) and the track's front (``sane.tracking.track_front``:
+    turned by pi when it ran against the track's other boxes, in the world frame, or the sensor frame
+    when the scene has no poses); ``track_size`` answers the size, ``track_front`` "turned" or "kept"
+    and ``frame`` the frame the headings were compared in ("world" | "sensor"), all None when no
+    track is named or the track has no other box (one-click's own box)."""
     require_feature(assignment, "oneclick")
     frame = frame_in_range(assignment, frame_index)
     return oneclick_answer(assignment, frame, lambda ctx, prm: one_click(ctx, click, prm), overrides, track_id)
@@ -77,16 +107,18 @@ def oneclick_answer(assignment: Assignment, frame: Frame, run, overrides: dict |
     out["context_cached"] = not cold
     out["track_size"] = None
     out["track_front"] = None
+    out["frame"] = None
     if track_id is not None and result.ok and out.get("box") is not None:
         boxes, poses = track_boxes_elsewhere(assignment, track_id, frame.index)
         if boxes.shape[0]:
             size = track_size(boxes)
             box = apply_track_size(np.asarray(out["box"])[None], size)[0]
             # the track's own boxes say which end is the front (a single frame often cannot)
-            box, turned = track_front(box, boxes, poses, frame.pose_array())
+            box, turned = track_front(box, boxes, poses, frame_pose(frame))
             out["box"] = [float(v) for v in clean_geometry(box)]
             out["track_size"] = [float(v) for v in size]
             out["track_front"] = "turned" if turned else "kept"
+            out["frame"] = scene_frame(frame.scene)
     out["ms"] = round((time.perf_counter() - started) * 1000.0, 2)
     if out["class_name"] is not None and out["class_name"] not in (assignment.task.scene.project.ontology or []):
         out["class_name"] = None
@@ -168,7 +200,7 @@ def track_history(assignment: Assignment, track_ids, src: Frame, step: int, para
     ``src`` (up to ``params.max_history``) by rising index; backward, the frames after it by
     falling index (the latest frame first, the one next to ``src`` last)."""
     scene = src.scene
-    poses = scene.has_poses
+    poses = scene.has_poses  # else the sensor frame: no pose at all, not some (``frame_pose``)
     rows = Box.objects.filter(assignment=assignment, deleted=False, track_id__in=list(track_ids),
                               frame__scene_id=scene.pk).select_related("frame")
     if step > 0:
@@ -204,9 +236,11 @@ def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], me
 
     The annotator's other boxes of the same tracks feed the motion model (with the frames' poses,
     so ego motion is not object motion): forward the earlier frames', backward the later frames'
-    (``track_history``). ``obstacles``: boxes already final in the target frame (locked, or edited
-    there): the tracker never moves them and keeps the others off them.
-    Returns {"to_frame", "direction", "method", "boxes": [{track_id, box}], "ms"}; nothing is stored.
+    (``track_history``); a scene without poses is tracked in the sensor frame (``scene_frame``).
+    ``obstacles``: boxes already final in the target frame (locked, or edited there): the tracker
+    never moves them and keeps the others off them.
+    Returns {"to_frame", "direction", "method", "frame" ("world" | "sensor"), "boxes": [{track_id,
+    box}], "ms"}; nothing is stored.
     At most SANE_TRACK_MAX_BOXES boxes and SANE_TRACK_MAX_OBSTACLES obstacles: more is refused
     (InputError, a 400) before any work.
     """
@@ -224,20 +258,19 @@ def track_to_next(assignment: Assignment, from_index: int, boxes: list[dict], me
     out = prev.copy()
     if prev.shape[0] and method != "copy":
         params = tracking_params(assignment)
-        poses = src.scene.has_poses
         hist = track_history(assignment, track_ids, src, step, params)
         common = dict(time_prev=_frame_time(src, params.dt), time_next=_frame_time(dst, params.dt))
-        pose_prev = src.pose_array() if poses else None
-        pose_next = dst.pose_array() if poses else None
+        pose_prev, pose_next = frame_pose(src), frame_pose(dst)
         # motion reads the points too: a carried box's top rises to its roof points (never copy)
         out = track_next_frame(prev, hist, frame_points(dst), pose_prev, pose_next, params, method=method,
                                obstacles=obst if obst.shape[0] else None, **common)
     result = [{"track_id": t, "box": [float(v) for v in clean_geometry(b)]} for t, b in zip(track_ids, out)]
     ms = round((time.perf_counter() - started) * 1000.0, 2)
     name = "forward" if step > 0 else "backward"
+    where = scene_frame(src.scene)
     _record(assignment, "track", dst, data={"method": method, "boxes": len(result), "ms": ms, "from": src.index,
-                                            "direction": name})
-    return {"to_frame": dst.index, "direction": name, "method": method, "boxes": result, "ms": ms}
+                                            "direction": name, "frame": where})
+    return {"to_frame": dst.index, "direction": name, "method": method, "frame": where, "boxes": result, "ms": ms}
 
 
 def frame_proposals(assignment: Assignment, frame_index: int) -> list[dict]:

@@ -46,6 +46,11 @@ class AssignmentSerializer(serializers.Serializer):
     writable = serializers.BooleanField()
     scene = serializers.CharField()
     project = serializers.CharField()
+    motion_frame = serializers.ChoiceField(
+        choices=["world", "sensor"],
+        help_text="where tracking, carries and interpolation relate the frames: world (every frame has an ego pose) "
+                  "or sensor (the scene has no poses: the ego's own motion shows as the objects' motion; the tool "
+                  "says so)")
     frame_start = serializers.IntegerField()
     frame_end = serializers.IntegerField()
     frames = FrameInfoSerializer(many=True)

@@ -8,6 +8,14 @@ from tasks.actions.annotation import CARRY_REASONS, INTERPOLATION_METHODS
 from tasks.api.errors import StrictCharField, StrictFieldsMixin, StrictFloatField, StrictIntegerField
 from tasks.api.serializers.fields import BoundedDictField, DirectionField, MethodField, seven
 
+FRAME_HELP = ("the frame the boxes of different frames were related in: world (every frame of the scene has an "
+              "ego pose: the ego's motion is taken out) or sensor (the scene has no poses: the ego's own motion "
+              "shows as the objects' motion)")
+
+
+def motion_frame_field(**kwargs):
+    return serializers.ChoiceField(choices=["world", "sensor"], help_text=FRAME_HELP, **kwargs)
+
 
 class OneClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
     click = serializers.ListField(child=StrictFloatField(), min_length=3, max_length=3,
@@ -31,8 +39,10 @@ class OneClickResponseSerializer(serializers.Serializer):
                                        help_text="[l, w, h] of the named track given to the box, or null")
     track_front = serializers.ChoiceField(choices=["turned", "kept"], allow_null=True,
                                           help_text="whether the box was turned by 180 degrees to face the way "
-                                                    "the named track's other boxes face (in the world frame), "
-                                                    "or null when no track with other boxes is named")
+                                                    "the named track's other boxes face (in the world frame, or "
+                                                    "the sensor frame without poses: see frame), or null when no "
+                                                    "track with other boxes is named")
+    frame = motion_frame_field(allow_null=True)
 
 
 class BoxGeometryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
@@ -78,6 +88,7 @@ class TrackResponseSerializer(serializers.Serializer):
     to_frame = serializers.IntegerField()
     direction = serializers.CharField()
     method = serializers.CharField()
+    frame = motion_frame_field()
     boxes = TrackBoxSerializer(many=True)
     ms = serializers.FloatField()
 
@@ -112,6 +123,7 @@ class CarryResponseSerializer(serializers.Serializer):
     from_frame = serializers.IntegerField()
     direction = serializers.CharField()
     method = serializers.CharField()
+    frame = motion_frame_field()
     frames = CarryFrameSerializer(many=True, help_text="in carry order; only frames that got a box")
     tracks = CarryTrackSerializer(many=True)
     ms = serializers.FloatField()
@@ -139,6 +151,7 @@ class InterpolateResponseSerializer(serializers.Serializer):
     from_frame = serializers.IntegerField()
     to_frame = serializers.IntegerField()
     method = serializers.CharField()
+    frame = motion_frame_field()
     size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
     boxes = FrameBoxSerializer(many=True, help_text="the frames strictly between the keyframes, by rising index")
     ms = serializers.FloatField()
@@ -163,5 +176,6 @@ class SizedBoxSerializer(serializers.Serializer):
 
 class TrackSizeResponseSerializer(serializers.Serializer):
     size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
+    frame = motion_frame_field()
     boxes = SizedBoxSerializer(many=True, help_text="each box with the track's size, its bottom kept")
     ms = serializers.FloatField()
