@@ -33,9 +33,10 @@ def test_a_pose_less_sequence_is_carried_in_the_sensor_frame_and_says_so(chromiu
     context = chromium.new_context(viewport=VIEWPORT)
     page = open_tool(context, live_server.url + annotation_path(assignment), errors)
     page.keyboard.press("Escape")  # the help of the first visit
-    assert state(page)["motionFrame"] == "sensor"
     note = page.locator("#pose-note")
-    assert note.is_visible() and "No ego poses" in note.inner_text() and "sensor frame" in note.inner_text()
+    assert note.count() == 1 and note.is_visible(), "the sidebar does not say that the scene has no ego poses"
+    assert "No ego poses" in note.inner_text() and "sensor frame" in note.inner_text()
+    assert state(page)["motionFrame"] == "sensor"
 
     # the worker's boxes on frame 0 (the reference boxes of the best-seen vehicles, drawn as by hand)
     refs = carry_tracks(poseless)

@@ -122,12 +122,12 @@ def test_one_click_in_a_pose_less_sequence_takes_the_front_in_the_sensor_frame(p
     (ref,) = carry_tracks(poseless, n=1)
     click = simulated_click(frames[0], ref)
     alone = c.post(api(a, "frames/0/oneclick/"), {"click": click}, format="json").json()
-    assert alone["ok"] and alone["frame"] is None and alone["track_front"] is None
+    assert alone["ok"] and alone["track_front"] is None
     # the track's box on frame 1 faces the way the one-click's does, in the sensor frame
     assert new_box(c, a, frame=1, box=alone["box"], track_id=11).status_code == 201
     body = c.post(api(a, "frames/0/oneclick/"), {"click": click, "track_id": 11}, format="json").json()
-    assert body["frame"] == "sensor" and body["track_front"] == "kept"
-    assert np.cos(body["box"][6] - alone["box"][6]) > 0.9
+    assert body["track_front"] == "kept" and np.cos(body["box"][6] - alone["box"][6]) > 0.9, body
+    assert body["frame"] == "sensor" and alone["frame"] is None
 
 
 def test_the_admin_and_review_scene_pages_say_where_a_scene_is_tracked(scene, poseless, admin_client):  # noqa: F811
