@@ -32,6 +32,7 @@ from sane.tracking.motion import MotionModel
 
 PROPOSER_VERSION = "3"
 CLUSTER_RADIUS = 0.5  # metres: foreground points closer than this belong to one cluster
+CLUSTER_CELL = 0.05  # metres: points in one square this wide are one node of the cluster graph
 MIN_CLUSTER_POINTS = 15
 MAX_PROPOSALS = 200
 MAX_CLUSTER_EXTENT = 25.0  # metres: a foreground cluster wider than any vehicle is a building or hedge
@@ -95,20 +96,76 @@ def objectness(scorer_result, indices: np.ndarray) -> float:
     return float(np.mean(scorer_result.class_ids[indices] != BACKGROUND)) if len(indices) else 0.0
 
 
-def foreground_clusters(xyz: np.ndarray, radius: float = CLUSTER_RADIUS, min_points: int = MIN_CLUSTER_POINTS):
-    """Connected components of a radius graph over the points; lists of indices, largest first."""
+def foreground_clusters(xyz: np.ndarray, radius: float = CLUSTER_RADIUS, min_points: int = MIN_CLUSTER_POINTS,
+                        cell: float = CLUSTER_CELL):
+    """Connected components of the radius graph of the points in bird's-eye view (two points closer
+    than ``radius`` are linked); lists of point indices (ascending), largest first.
+
+    Computed on the occupied ``cell``-sized squares of the ground plane, not on the point pairs: a
+    radius graph over a million points (several sweeps, merged LiDARs) holds some 400 million pairs
+    (6 GB), while the squares cost what the area they cover costs. The points of a square lie within
+    its diagonal of each other, less than ``radius``: one node. Two squares whose first points lie
+    within ``radius`` are linked; two whose first points lie within ``radius`` plus two diagonals
+    and that are not joined already are linked when any point of one lies within ``radius`` of any
+    of the other (``_close_pairs``). So the components are exactly the points' own.
+    """
     n = xyz.shape[0]
     if n == 0:
         return []
-    pairs = cKDTree(xyz[:, :2]).query_pairs(radius, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    count, labels = connected_components(graph, directed=False)
-    sizes = np.bincount(labels, minlength=count)
-    order = np.argsort(labels, kind="stable")
+    xy = np.asarray(xyz[:, :2], dtype=np.float64)
+    keys = np.floor(xy / cell).astype(np.int64)
+    keys -= keys.min(axis=0)
+    flat = keys[:, 0] * (int(keys[:, 1].max()) + 1) + keys[:, 1]
+    _, first, node = np.unique(flat, return_index=True, return_inverse=True)
+    node = node.reshape(-1)
+    m = first.shape[0]
+    reach = radius + 2.0 * np.sqrt(2.0) * cell
+    pairs = cKDTree(xy[first]).query_pairs(reach, output_type="ndarray").reshape(-1, 2)
+    gap = np.hypot(*(xy[first[pairs[:, 0]]] - xy[first[pairs[:, 1]]]).T)
+    near, band = pairs[gap <= radius], pairs[gap > radius]
+    _, labels = connected_components(_graph(near, m), directed=False)
+    band = band[labels[band[:, 0]] != labels[band[:, 1]]]
+    if band.shape[0]:  # squares not joined yet whose points may still lie within radius
+        order = np.argsort(node, kind="stable")
+        start = np.concatenate([[0], np.cumsum(np.bincount(node, minlength=m))])
+        linked = _close_pairs(xy, order, start, band, radius)
+        near = np.vstack([near, band[linked]])
+        _, labels = connected_components(_graph(near, m), directed=False)
+    point_labels = labels[node]
+    sizes = np.bincount(point_labels)
+    order = np.argsort(point_labels, kind="stable")
     splits = np.split(order, np.cumsum(sizes)[:-1])
     keep = [s for s in splits if s.size >= min_points]
-    keep.sort(key=len, reverse=True)
+    keep.sort(key=lambda s: (-s.size, s[0]))  # ties by their first point, as a graph over the points numbers them
     return keep
+
+
+def _graph(pairs: np.ndarray, m: int):
+    return coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+
+
+def _close_pairs(xy, order, start, pairs, radius: float, chunk: int = 1 << 21) -> np.ndarray:
+    """(P,) whether any point of square a lies within ``radius`` of any point of square b, for each
+    pair (a, b) of ``pairs``; the squares' points are ``order[start[s]:start[s + 1]]``. Every
+    point pair of the two squares is tested, in chunks of about ``chunk`` point pairs."""
+    size = np.diff(start)
+    work = size[pairs[:, 0]] * size[pairs[:, 1]]
+    ends = np.cumsum(work)
+    out = np.zeros(pairs.shape[0], dtype=bool)
+    lo = 0
+    while lo < pairs.shape[0]:
+        hi = max(lo + 1, int(np.searchsorted(ends, ends[lo] - work[lo] + chunk, side="right")))
+        p, w = pairs[lo:hi], work[lo:hi]
+        a, b = p[:, 0], p[:, 1]
+        owner = np.repeat(np.arange(p.shape[0]), w)  # the pair each point pair belongs to
+        k = np.arange(int(w.sum())) - np.repeat(np.cumsum(w) - w, w)  # its rank within the pair
+        sb = size[b][owner]
+        ia = order[start[a][owner] + k // sb]
+        ib = order[start[b][owner] + k % sb]
+        close = ((xy[ia] - xy[ib]) ** 2).sum(axis=1) <= radius * radius
+        out[lo:hi] = np.bincount(owner[close], minlength=p.shape[0]) > 0
+        lo = hi
+    return out
 
 
 def propose_frame(points: np.ndarray, segmenter=None, params=None, scorer=None) -> FrameProposals:

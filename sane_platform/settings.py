@@ -274,6 +274,8 @@ SANE_TRAINING_DATA_ROOT = os.environ.get("SANE_TRAINING_DATA_ROOT", "").strip() 
 SANE_TRAINING_BUSY_RECHECK_SECONDS = int(os.environ.get("SANE_TRAINING_BUSY_RECHECK_SECONDS", "120"))
 # Frames whose one-click context each web process keeps in memory (LRU; ~10 MB per KITTI frame).
 SANE_CONTEXT_CACHE_FRAMES = int(os.environ.get("SANE_CONTEXT_CACHE_FRAMES", "8"))
+# ... and at most this many megabytes of them (~50-80 MB per frame of a million points; the newest stays).
+SANE_CONTEXT_CACHE_MB = float(os.environ.get("SANE_CONTEXT_CACHE_MB", "512"))
 # Import limits (sane.io.limits.ReadLimits), checked before a point file is read whole.
 SANE_MAX_POINTS_PER_FRAME = int(os.environ.get("SANE_MAX_POINTS_PER_FRAME", "2000000"))
 SANE_MAX_POINT_FILE_BYTES = int(os.environ.get("SANE_MAX_POINT_FILE_BYTES", str(200 * 1024 * 1024)))

@@ -1,6 +1,7 @@
 """Each frame's one-click context built once for all processes, and kept in memory for the next click.
 
-One-click and re-fit use a per-frame ``FrameContext`` kept in a small LRU cache. Precompute stores it
+One-click and re-fit use a per-frame ``FrameContext`` kept in a small LRU cache, bounded in frames
+and in bytes (a frame of a million points holds several times a KITTI frame's). Precompute stores it
 in the default storage (``context_storage_name``), and a process that finds none builds it once and
 stores it, so a first click elsewhere only loads it (``sane.oneclick.store``).
 """
@@ -29,13 +30,31 @@ from tasks.models import Assignment, Frame
 log = logging.getLogger(__name__)
 
 CONTEXT_CACHE_SIZE = 8  # frames; settings.SANE_CONTEXT_CACHE_FRAMES overrides it (a KITTI frame's context is ~10 MB)
+CONTEXT_CACHE_MB = 512  # and at most this much (SANE_CONTEXT_CACHE_MB): a million-point frame's is ~50-80 MB
 
 
 def context_cache_size() -> int:
     return max(1, int(getattr(settings, "SANE_CONTEXT_CACHE_FRAMES", CONTEXT_CACHE_SIZE)))
 
 
+def context_cache_bytes() -> int:
+    return max(1, int(float(getattr(settings, "SANE_CONTEXT_CACHE_MB", CONTEXT_CACHE_MB)) * 1e6))
+
+
+def context_nbytes(ctx) -> int:
+    """The bytes of the arrays a context holds in memory (the frame's points, segmentation, ground
+    model and range image included; the KD-tree over the voxels adds about a tenth)."""
+    seen, total = set(), 0
+    for part in (ctx, ctx.segmentation, ctx.ground, ctx.range_image):
+        for value in vars(part).values():
+            if isinstance(value, np.ndarray) and id(value) not in seen:
+                seen.add(id(value))
+                total += value.nbytes
+    return total
+
+
 _contexts: OrderedDict = OrderedDict()
+_context_bytes: dict = {}
 _contexts_lock = threading.Lock()
 _build_lock = threading.Lock()
 
@@ -151,11 +170,17 @@ def warm_frame(assignment: Assignment, frame: Frame) -> int:
 
 
 def _remember(key, ctx) -> None:
+    """Keep ``ctx``, dropping the least recently used contexts beyond ``context_cache_size()`` frames
+    or ``context_cache_bytes()`` (the newest is always kept)."""
+    size = context_nbytes(ctx)
     with _contexts_lock:
         _contexts[key] = ctx
+        _context_bytes[key] = size
         _contexts.move_to_end(key)
-        while len(_contexts) > context_cache_size():
-            _contexts.popitem(last=False)
+        budget = context_cache_bytes()
+        while len(_contexts) > context_cache_size() or (len(_contexts) > 1 and sum(_context_bytes.values()) > budget):
+            old, _ = _contexts.popitem(last=False)
+            _context_bytes.pop(old, None)
 
 
 def context_key(frame: Frame) -> tuple:
@@ -190,9 +215,15 @@ def cached_frame_count() -> int:
         return len(_contexts)
 
 
+def cached_context_bytes() -> int:
+    with _contexts_lock:
+        return sum(_context_bytes.values())
+
+
 def clear_context_cache() -> None:
     with _contexts_lock:
         _contexts.clear()
+        _context_bytes.clear()
 
 
 def _is_cached(frame: Frame) -> bool:
