@@ -250,6 +250,8 @@ SPECTACULAR_SETTINGS = {
     "REDOC_DIST": "SIDECAR",
     # no online validator badge: Swagger UI would send the schema URL to validator.swagger.io
     "SWAGGER_UI_SETTINGS": {"deepLinking": True, "validatorUrl": None},
+    # the answers' "frame" and the assignment's "motion_frame" are one choice set: one name
+    "ENUM_NAME_OVERRIDES": {"MotionFrameEnum": "tasks.api.serializers.fields.MOTION_FRAMES"},
 }
 
 # --- engine data ------------------------------------------------------------------------------

@@ -6,7 +6,7 @@ from rest_framework import serializers
 
 from tasks.actions.annotation import FEATURES, SETTING_RULES, TRACKERS
 from tasks.api.errors import StrictBooleanField, StrictFieldsMixin, StrictFloatField
-from tasks.api.serializers.fields import MethodField, seven
+from tasks.api.serializers.fields import MethodField, MotionFrameField, seven
 from tasks.api.serializers.images import FrameImageInfoSerializer
 
 
@@ -46,11 +46,9 @@ class AssignmentSerializer(serializers.Serializer):
     writable = serializers.BooleanField()
     scene = serializers.CharField()
     project = serializers.CharField()
-    motion_frame = serializers.ChoiceField(
-        choices=["world", "sensor"],
-        help_text="where tracking, carries and interpolation relate the frames: world (every frame has an ego pose) "
-                  "or sensor (the scene has no poses: the ego's own motion shows as the objects' motion; the tool "
-                  "says so)")
+    motion_frame = MotionFrameField(help_text="where tracking, carries and interpolation relate the frames: world "
+                                              "(every frame has an ego pose) or sensor (the scene has no poses: the "
+                                              "ego's own motion shows as the objects' motion; the tool says so)")
     frame_start = serializers.IntegerField()
     frame_end = serializers.IntegerField()
     frames = FrameInfoSerializer(many=True)

@@ -6,15 +6,14 @@ from rest_framework import serializers
 
 from tasks.actions.annotation import CARRY_REASONS, INTERPOLATION_METHODS
 from tasks.api.errors import StrictCharField, StrictFieldsMixin, StrictFloatField, StrictIntegerField
-from tasks.api.serializers.fields import BoundedDictField, DirectionField, MethodField, seven
-
-FRAME_HELP = ("the frame the boxes of different frames were related in: world (every frame of the scene has an "
-              "ego pose: the ego's motion is taken out) or sensor (the scene has no poses: the ego's own motion "
-              "shows as the objects' motion)")
-
-
-def motion_frame_field(**kwargs):
-    return serializers.ChoiceField(choices=["world", "sensor"], help_text=FRAME_HELP, **kwargs)
+from tasks.api.serializers.fields import (
+    BoundedDictField,
+    DirectionField,
+    MethodField,
+    MotionFrameField,
+    NullableMotionFrameField,
+    seven,
+)
 
 
 class OneClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
@@ -42,7 +41,7 @@ class OneClickResponseSerializer(serializers.Serializer):
                                                     "the named track's other boxes face (in the world frame, or "
                                                     "the sensor frame without poses: see frame), or null when no "
                                                     "track with other boxes is named")
-    frame = motion_frame_field(allow_null=True)
+    frame = NullableMotionFrameField()
 
 
 class BoxGeometryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
@@ -88,7 +87,7 @@ class TrackResponseSerializer(serializers.Serializer):
     to_frame = serializers.IntegerField()
     direction = serializers.CharField()
     method = serializers.CharField()
-    frame = motion_frame_field()
+    frame = MotionFrameField()
     boxes = TrackBoxSerializer(many=True)
     ms = serializers.FloatField()
 
@@ -123,7 +122,7 @@ class CarryResponseSerializer(serializers.Serializer):
     from_frame = serializers.IntegerField()
     direction = serializers.CharField()
     method = serializers.CharField()
-    frame = motion_frame_field()
+    frame = MotionFrameField()
     frames = CarryFrameSerializer(many=True, help_text="in carry order; only frames that got a box")
     tracks = CarryTrackSerializer(many=True)
     ms = serializers.FloatField()
@@ -151,7 +150,7 @@ class InterpolateResponseSerializer(serializers.Serializer):
     from_frame = serializers.IntegerField()
     to_frame = serializers.IntegerField()
     method = serializers.CharField()
-    frame = motion_frame_field()
+    frame = MotionFrameField()
     size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
     boxes = FrameBoxSerializer(many=True, help_text="the frames strictly between the keyframes, by rising index")
     ms = serializers.FloatField()
@@ -176,6 +175,6 @@ class SizedBoxSerializer(serializers.Serializer):
 
 class TrackSizeResponseSerializer(serializers.Serializer):
     size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
-    frame = motion_frame_field()
+    frame = MotionFrameField()
     boxes = SizedBoxSerializer(many=True, help_text="each box with the track's size, its bottom kept")
     ms = serializers.FloatField()

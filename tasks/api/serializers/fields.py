@@ -32,6 +32,26 @@ class DirectionField(serializers.ChoiceField):
         super().__init__(choices=DIRECTIONS, **kwargs)
 
 
+MOTION_FRAMES = ("world", "sensor")
+MOTION_FRAME_HELP = ("the frame the boxes of different frames are related in: world (every frame of the scene has an "
+                     "ego pose: the ego's motion is taken out) or sensor (the scene has no poses: the ego's own motion "
+                     "shows as the objects' motion)")
+
+
+class MotionFrameField(serializers.ChoiceField):
+    """Where an answer worked, world or sensor: one enum in the schema, ``MotionFrameEnum``
+    (``ENUM_NAME_OVERRIDES``), whatever the fields that carry it are called."""
+
+    def __init__(self, **kwargs):
+        kwargs.setdefault("help_text", MOTION_FRAME_HELP)
+        super().__init__(choices=MOTION_FRAMES, **kwargs)
+
+
+class NullableMotionFrameField(MotionFrameField):
+    def __init__(self, **kwargs):
+        super().__init__(allow_null=True, **kwargs)
+
+
 def _uuid_or_blank(value):
     if value:
         try:
