@@ -6,7 +6,14 @@ from rest_framework import serializers
 
 from tasks.actions.annotation import CARRY_REASONS, INTERPOLATION_METHODS
 from tasks.api.errors import StrictCharField, StrictFieldsMixin, StrictFloatField, StrictIntegerField
-from tasks.api.serializers.fields import BoundedDictField, DirectionField, MethodField, seven
+from tasks.api.serializers.fields import (
+    BoundedDictField,
+    DirectionField,
+    MethodField,
+    MotionFrameField,
+    NullableMotionFrameField,
+    seven,
+)
 
 
 class OneClickRequestSerializer(StrictFieldsMixin, serializers.Serializer):
@@ -31,8 +38,10 @@ class OneClickResponseSerializer(serializers.Serializer):
                                        help_text="[l, w, h] of the named track given to the box, or null")
     track_front = serializers.ChoiceField(choices=["turned", "kept"], allow_null=True,
                                           help_text="whether the box was turned by 180 degrees to face the way "
-                                                    "the named track's other boxes face (in the world frame), "
-                                                    "or null when no track with other boxes is named")
+                                                    "the named track's other boxes face (in the world frame, or "
+                                                    "the sensor frame without poses: see frame), or null when no "
+                                                    "track with other boxes is named")
+    frame = NullableMotionFrameField()
 
 
 class BoxGeometryRequestSerializer(StrictFieldsMixin, serializers.Serializer):
@@ -78,6 +87,7 @@ class TrackResponseSerializer(serializers.Serializer):
     to_frame = serializers.IntegerField()
     direction = serializers.CharField()
     method = serializers.CharField()
+    frame = MotionFrameField()
     boxes = TrackBoxSerializer(many=True)
     ms = serializers.FloatField()
 
@@ -112,6 +122,7 @@ class CarryResponseSerializer(serializers.Serializer):
     from_frame = serializers.IntegerField()
     direction = serializers.CharField()
     method = serializers.CharField()
+    frame = MotionFrameField()
     frames = CarryFrameSerializer(many=True, help_text="in carry order; only frames that got a box")
     tracks = CarryTrackSerializer(many=True)
     ms = serializers.FloatField()
@@ -139,6 +150,7 @@ class InterpolateResponseSerializer(serializers.Serializer):
     from_frame = serializers.IntegerField()
     to_frame = serializers.IntegerField()
     method = serializers.CharField()
+    frame = MotionFrameField()
     size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
     boxes = FrameBoxSerializer(many=True, help_text="the frames strictly between the keyframes, by rising index")
     ms = serializers.FloatField()
@@ -163,5 +175,6 @@ class SizedBoxSerializer(serializers.Serializer):
 
 class TrackSizeResponseSerializer(serializers.Serializer):
     size = serializers.ListField(child=serializers.FloatField(), min_length=3, max_length=3)
+    frame = MotionFrameField()
     boxes = SizedBoxSerializer(many=True, help_text="each box with the track's size, its bottom kept")
     ms = serializers.FloatField()
