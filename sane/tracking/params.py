@@ -108,14 +108,17 @@ class TrackingParams:
     """How far a searched position may be from the object (m), read as a measurement std: the
     final centre is the Kalman blend of prediction and search (0 disables the blend)."""
 
-    search_spread: bool = True
+    search_spread: bool = False
     """The search's measurement std along and across a vehicle's box (``heading_min_length`` long
     or more) is at least how far it could slide there and hold about as many points (its plateau,
     ``SearchResult.spread``): a far, sparse or end-on box its faces do not pin keeps the prediction
-    along the axis they leave open. A person or a rider has no faces to slide along: the search
-    centres it on its points as before (on KITTI tracking their 10-step chains drifted with it).
-    On aiMotive (reference history) guided iou_1 / iou_5 0.950 / 0.891 -> 0.960 / 0.905, KITTI
-    tracking 0.915 / 0.870 -> 0.917 / 0.875."""
+    along the axis they leave open. Off by default: it helps where the history is exact and hurts
+    where it is a worker's. With the reference boxes as history (``sane.bench tracking``) guided
+    iou_1 / iou_5 went 0.950 / 0.891 -> 0.960 / 0.905 on aiMotive and 0.915 / 0.870 -> 0.917 / 0.875
+    on KITTI tracking; with the simulated annotator's accepted boxes as history (``sane.bench
+    effort``, KITTI tracking) guided needed 1.093 actions per object instead of 1.047 and full 1.233
+    instead of 1.093: the filter's prediction is only as sure as the boxes it was given
+    (``meas_pos_std``), and a worker's box at the 0.7 target is less sure than that."""
 
     interpolation_search_std: float = 0.15
     """``search_std`` (m) for boxes filled between two keyframes (``sane.tracking.interpolate``): that

@@ -1,5 +1,6 @@
 """The guided search measures a place only as well as the points pin it (``plateau_spread``): along
-an axis where the box could slide and hold about as many points, the blend keeps the prediction."""
+an axis where the box could slide and hold about as many points, the blend keeps the prediction
+(``TrackingParams.search_spread``, off by default: see its docstring for the measured trade-off)."""
 
 from __future__ import annotations
 
@@ -67,8 +68,8 @@ def test_guided_follows_the_prediction_of_an_end_on_car():
     hist = [Observation(box0 - np.array([k, 0, 0, 0, 0, 0, 0.0]), -0.1 * k, None) for k in (3, 2, 1)]
     truth = box0 + np.array([1.0, 0, 0, 0, 0, 0, 0])
     face = _face(truth[0] - 2.1 + 0.6)  # the face 0.6 m inside the (looser) reference box
-    off = TrackingParams(search_spread=False)
-    on = TrackingParams()
+    off = TrackingParams()  # off by default: a worker's history is less sure than the filter assumes
+    on = TrackingParams(search_spread=True)
     kw = dict(time_prev=0.0, time_next=0.1)
     err_on = abs(track_next_frame(box0[None], [hist], face, params=on, **kw)[0, 0] - truth[0])
     err_off = abs(track_next_frame(box0[None], [hist], face, params=off, **kw)[0, 0] - truth[0])
