@@ -320,7 +320,12 @@ def test_proposals_come_from_precompute(scene):
     assert cars.any()
     on_a_car, best = iou[:, cars].max(axis=1) > 0.5, iou.max(axis=1)
     scores = np.array([p["score"] for p in proposals])
-    assert on_a_car.any() and np.all(scores[on_a_car] >= min_score)
+    # the tool shows a proposal of PROPOSAL_MIN_POINTS points or more (static/annotate/proposals.js):
+    # every car it would show scores above the line
+    from sane.bench.proposals import SHOWN_MIN_POINTS
+
+    big_enough = np.array([p["point_count"] for p in proposals]) >= SHOWN_MIN_POINTS
+    assert (on_a_car & big_enough).any() and np.all(scores[on_a_car & big_enough] >= min_score)
     car, nothing = scores[on_a_car][:, None], scores[best == 0][None, :]
     assert nothing.size and np.mean((car > nothing) + 0.5 * (car == nothing)) > 0.5
     assert "scored by" in Proposal.objects.filter(frame__scene=scene).first().model_name
