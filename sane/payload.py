@@ -67,6 +67,13 @@ def encode_payload(points: np.ndarray, scale: float = DEFAULT_SCALE, origin=(0.0
     return blob, {"points": n, "dropped": int((~keep).sum()), "bytes": len(blob), "scale": scale}
 
 
+def shown_positions(xyz: np.ndarray, scale: float = DEFAULT_SCALE) -> np.ndarray:
+    """(N, 3) positions as the browser shows them: on the payload's steps about the sensor, exactly
+    as ``decode_payload(encode_payload(...))`` returns them (float32)."""
+    q = np.rint(np.asarray(xyz, dtype=np.float32)[:, :3].astype(np.float64) / scale)
+    return (q * np.float32(scale).astype(np.float64)).astype(np.float32)
+
+
 def decode_payload(blob: bytes) -> np.ndarray:
     """Inverse of ``encode_payload`` (either layout): (N, 4) float32 points (positions within scale / 2)."""
     try:

@@ -9,8 +9,13 @@ track of DIR under each configuration (``sane.configurations``), the engine givi
   records them (``tasks.effort``): the frame change's carry key is one action shared by the boxes
   it carried. ``policy_actions_per_object`` counts the policy's own steps, a per-object select of
   a carried box included.
-- ``seconds_per_object``: the KLM time model (``sane.effort.costs``); frame changes are counted
-  apart, in ``frame_seconds``.
+- ``seconds_per_object``: the KLM time model (``sane.effort.costs``: the hands' keys and drags,
+  the eyes' search and checks); frame changes are counted apart, in ``frame_seconds``.
+  ``seconds_per_object_scaled``: the same times the one ``time_scale`` (``sane.effort.paper``) that
+  makes the skilled baseline the paper's 29.00 s; ``looking_seconds_per_object``: the part of
+  ``seconds_per_object`` spent finding the object and looking its box over; ``paper``: per
+  configuration the model's scaled seconds and ratio to its baseline beside the paper's (Table 1
+  skilled, Table 2 crowd) where it has them.
 - the final ``mean_iou`` and recalls against the reference (the shared protocol), and all of it
   per class.
 
@@ -41,6 +46,7 @@ from sane.configurations import CONFIGURATIONS, features_of
 from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET
 from sane.effort.costs import seconds
 from sane.effort.keyframes import DEFAULT_KEYFRAME_EVERY, interpolation_method
+from sane.effort.paper import TIME_SCALE, paper_comparison, scaled
 from sane.effort.profiles import PROFILES, get_profile
 from sane.effort.run import effort_records
 from sane.errors import InputError
@@ -97,6 +103,8 @@ def _effort(recs: list[dict]) -> dict:
         "actions_per_object": _mean([r["tool_actions"] for r in recs]),
         "policy_actions_per_object": _mean([r["actions"] for r in recs]),
         "seconds_per_object": _mean([r["seconds"] for r in recs]),
+        "seconds_per_object_scaled": scaled(_mean([r["seconds"] for r in recs])),
+        "looking_seconds_per_object": _mean([r.get("looking", 0.0) for r in recs]),
         "mean_iou": round(iou["mean_iou"], 4), "std_iou": round(iou["std_iou"], 4),
         "recall_50": round(iou["recall_50"], 4), "recall_70": round(iou["recall_70"], 4),
         "reached": _mean([r["reached"] for r in recs]),
@@ -181,6 +189,8 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile,
     if image_click:
         out["image_click"] = True
     conf = out["configurations"]
+    out["time_scale"] = round(TIME_SCALE, 4)
+    out["paper"] = paper_comparison({n: c["seconds_per_object"] for n, c in conf.items()}, out["profile"])
     if "baseline" in conf and "full" in conf:
         base, full = conf["baseline"], conf["full"]
         out["speedup_actions"] = round(base["actions_per_object"] / max(full["actions_per_object"], 1e-9), 3)

@@ -32,6 +32,8 @@ DEFAULT_TARGET = 0.7
 # (a hand-drawn box typically takes under 10); it ends an edit loop that cannot get closer.
 DEFAULT_BUDGET = 40
 DRAG_MIN_SIGMAS = 2.0  # a drag fixes only errors above this many drag sigmas
+# A drawn rectangle decides three parameters by hand at once (position, length, width): one M each.
+DRAW_DECISIONS = 3
 
 
 @dataclass
@@ -206,7 +208,8 @@ def draw_steps(seen, profile="skilled", rng=None, *, target: float = DEFAULT_TAR
     n = rng.normal(0.0, prof.drag_sigma, 4)
     box = ops.draw_rectangle(s[0] - dx / 2 + n[0], s[1] - dy / 2 + n[1],
                              s[0] + dx / 2 + n[2], s[1] + dy / 2 + n[3], s[2], s[5])
-    steps = [Step("drag", "create", box.copy(), clock.tick("drag", ("draw",)), action="draw")]
+    steps = [Step("drag", "create", box.copy(), clock.tick("drag", ("draw",), decisions=DRAW_DECISIONS),
+                  action="draw")]
     if budget > 1:
         steps += correct_steps(box, s, target=target, profile=prof, rng=rng, budget=budget - 1, clock=clock)
     return steps

@@ -14,8 +14,28 @@ user performance time with interactive systems", CACM 23(7), Table 2; the same v
 
 Each action kind is a sum of operators (``BASE_SECONDS``); ``Clock`` adds M and H by the KLM's
 placement heuristics: M before each new unit of work (a new object, a different operation) but not
-inside a run of the same key (KLM rule 1: a run of presses is one cognitive unit), and H whenever
-the hand moves between mouse and keyboard. A profile's ``time_factor`` scales everything (crowd
+inside a run of the same key (KLM rule 1: a run of presses is one cognitive unit), one M for each
+parameter an action decides by hand (a drawn rectangle decides the position, the length and the
+width at once: three), and H whenever the hand moves between mouse and keyboard.
+
+Looking is timed too, not only the hands (``search_seconds``, ``check_seconds``):
+
+- **Finding the next object.** Where the tool does not show it (no carried box, no proposal on
+  it), the person searches the frame: a serial self-terminating search (Treisman & Gelade 1980, "A
+  feature-integration theory of attention", Cognitive Psychology 12(1)) over the frame's objects,
+  of which ``targets`` still want a box: (items + 1) / (targets + 1) candidates inspected on average,
+  each one fixation of ``SEARCH_FIXATION``. A shown box is found with one fixation.
+- **Checking a box.** A box the person did not shape by hand (a carry, a proposal, a one-click) is
+  looked at in each view it needs (the bird's-eye view for position, heading, length and width, the
+  side and front views for the height: ``CHECK_VIEWS``), each look a fixation of scene perception
+  and one cognitive cycle for the verdict; a box right as it came costs no edit. A drawn box was
+  looked at while drawing; its height is the tool's, so the side view is checked.
+
+The fixation times are Rayner's (1998, "Eye movements in reading and information processing: 20
+years of research", Psychological Bulletin 124(3), Table 1: mean fixation 275 ms in visual search,
+330 ms in scene perception); the cognitive cycle the Model Human Processor's (Card, Moran & Newell
+1983, 70 ms). The tool shows all four views at once (static/annotate/viewer.js), so checking needs
+no view change. A profile's ``time_factor`` scales everything (crowd
 workers are slower than the practised user the KLM describes; see ``sane.effort.profiles``).
 """
 
@@ -29,6 +49,13 @@ P = 1.10  # point with the mouse at a target on the display
 B = 0.10  # press or release a mouse button
 H = 0.40  # home the hand between keyboard and mouse
 M = 1.35  # mental preparation
+
+# Looking (Rayner 1998, Table 1; Card, Moran & Newell 1983), seconds.
+SEARCH_FIXATION = 0.275  # one candidate inspected in a visual search
+SCENE_FIXATION = 0.330  # one look at a view, taking in the box against the points
+COGNITIVE_CYCLE = 0.07  # the Model Human Processor's cognitive cycle: the verdict on what was seen
+LOOK = SCENE_FIXATION + COGNITIVE_CYCLE
+CHECK_VIEWS = {"assist": ("bird's-eye", "side", "front"), "draw": ("side",)}
 
 # Seconds of each action kind of the tool (static/annotate: hotkeys.js, interact.js, proposals.js).
 BASE_SECONDS = {
@@ -88,6 +115,26 @@ def seconds(kind: str, profile=None) -> float:
     return base * _factor(profile)
 
 
+def search_seconds(items: int, targets: int, shown: bool, profile=None) -> float:
+    """Seconds to find the next object: one fixation where the tool shows it, else the expected
+    candidates of a serial self-terminating search for one of ``targets`` among ``items``."""
+    if shown:
+        fixations = 1.0
+    else:
+        items, targets = max(int(items), 1), min(max(int(targets), 1), max(int(items), 1))
+        fixations = (items + 1.0) / (targets + 1.0)
+    return fixations * SEARCH_FIXATION * _factor(profile)
+
+
+def check_seconds(made_by: str, profile=None) -> float:
+    """Seconds to look a new box over in each view it needs (``CHECK_VIEWS``: "assist" or "draw")."""
+    try:
+        views = CHECK_VIEWS[made_by]
+    except KeyError:
+        raise InputError(f"unknown box origin {made_by!r}; expected one of {', '.join(CHECK_VIEWS)}") from None
+    return len(views) * LOOK * _factor(profile)
+
+
 class Clock:
     """Times a sequence of actions with the KLM's M and H placement.
 
@@ -105,12 +152,13 @@ class Clock:
         """The next action starts a new unit of work whatever it is (finding the object is thought)."""
         self.unit = None
 
-    def tick(self, kind: str, unit=None) -> float:
+    def tick(self, kind: str, unit=None, decisions: int = 1) -> float:
+        """``decisions``: parameters the action sets by hand, each thought out (one M each)."""
         base = seconds(kind, 1.0)
         start, end = DEVICE[kind]
         extra = 0.0
         if unit is None or unit != self.unit or kind == "drag":
-            extra += M
+            extra += M * max(int(decisions), 1)
         if start != self.hand:
             extra += H
         self.hand, self.unit = end, unit

@@ -6,14 +6,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sane.boxes import wrap_yaw
+from sane.boxes import points_in_box, wrap_yaw
 from sane.effort.costs import Clock
-from sane.effort.policy import perceive
+from sane.effort.perception import Belief, belief_rng, believe
 from sane.errors import InputError
 from sane.iou import bev_iou, boxes_overlap
 from sane.metrics import scored_objects, simulated_click
 from sane.oneclick import build_context, image_click, one_click
 from sane.oneclick.image_click import aim_pixel
+from sane.payload import shown_positions
 from sane.proposals import MIN_SHOWN_SCORE, get_scorer, propose_frame
 
 FRAME_PERIOD = 0.1  # s: KITTI's 10 Hz, when frames carry no timestamps
@@ -38,7 +39,8 @@ class _Object:
     track: int  # -1: a one-frame track
     cls: str
     ref: np.ndarray
-    seen: np.ndarray
+    seen: np.ndarray  # what the annotator believes, the box
+    belief: Belief  # and how sure they are of it
     click: np.ndarray | None
     range_m: float
     points: int
@@ -57,12 +59,16 @@ class FrameAssists:
         self.time = _frame_time(frame)
         lab = frame.labels
         keep, inside = scored_objects(self.points, lab.boxes, lab.classes, min_points)
+        # the person reads the points the browser shows (the payload's 5 mm steps)
+        shown = shown_positions(self.points[:, :3]) if len(keep) else np.zeros((0, 3), dtype=np.float32)
         objs = []
         for m in keep:
             ref = np.asarray(lab.boxes[m], dtype=np.float64)
             rng = np.random.default_rng([*seed_key, int(m)])
             track = int(lab.track_ids[m]) if len(lab.track_ids) else -1
-            objs.append(_Object(int(m), track, lab.classes[m], ref, perceive(ref, profile, rng),
+            belief = believe(ref, shown[points_in_box(shown, ref)], lab.classes[m], profile, rng,
+                             belief_rng(seed_key, track, int(m)))
+            objs.append(_Object(int(m), track, lab.classes[m], ref, belief.box, belief,
                                 simulated_click(self.points, ref, inside[:, m]),
                                 float(np.hypot(ref[0], ref[1])), int(inside[:, m].sum())))
         self.objects = sorted(objs, key=lambda o: (o.range_m, o.m))  # nearest first
@@ -156,7 +162,8 @@ def _record(state, scene, assists, obj, trace, gap, age) -> dict:
         "config": state.name, "scene": scene.scene_id, "frame": assists.frame.frame_id,
         "track": obj.track, "class": obj.cls, "range": obj.range_m, "points": obj.points,
         "assist": trace.assist, "failed": list(trace.failed), "actions": trace.actions,
-        "seconds": trace.seconds, "kinds": kinds, "reached": trace.reached, "iou_seen": trace.iou_seen,
+        "seconds": trace.seconds, "looking": trace.looking, "kinds": kinds, "reached": trace.reached,
+        "iou_seen": trace.iou_seen,
         "iou": float(bev_iou(trace.box, obj.ref)),
         "flipped": bool(abs(float(wrap_yaw(trace.box[6] - obj.ref[6]))) > np.pi / 2),
         "start_iou_seen": float(bev_iou(start, obj.seen)) if start is not None else 0.0,

@@ -179,17 +179,17 @@ def _keyframe_pass(state, ks: _KeyState, scene, assists, j: int, params, rng_key
     carried = _gap_carry(state, ks, assists, j, params, groups) if groups else {}
     here = [b for b, _ in carried.values()]
     records = []
-    for obj, first, p in todo:
+    for i, (obj, first, p) in enumerate(todo):
         previous = ks.keys[(obj.track, p)] if p is not None else None
         props, prop_cls = _shown(cur, here) if "proposals" in state.features else (None, None)
         trace = annotate_object(
-            state.features, obj.seen, cls=obj.cls, previous_box=previous, proposals=props,
+            state.features, obj.belief, cls=obj.cls, previous_box=previous, proposals=props,
             proposal_classes=prop_cls, click=obj.click,
             oneclick_fn=(lambda _c, o=obj: cur.one_click(o)) if "oneclick" in state.features else None,
             image_click_fn=cur.image_fn(obj) if "oneclick" in state.features else None,
             carry_fn=(lambda t=obj.track: carried.get(t, (None,))[0]) if previous is not None else None,
             profile=profile, rng=np.random.default_rng([*rng_key, obj.m]), target=target, budget=budget,
-            last_class=state.last_class, clock=state.clock,
+            last_class=state.last_class, clock=state.clock, search=(len(cur.objects), len(todo) - i),
         )
         if trace.assist != "carry" or any(s.op == "class" for s in trace.steps):
             state.last_class = trace.class_name or state.last_class
@@ -235,9 +235,9 @@ def _check_pass(state, ks: _KeyState, scene, assists, j: int, rng_key, target, b
         box, a, b = ks.fills[(obj.track, j)]
         first, last = ks.spans[(obj.track, j)]
         trace = annotate_object(
-            state.features, obj.seen, cls=obj.cls, previous_box=box, carry_fn=lambda box=box: box,
+            state.features, obj.belief, cls=obj.cls, previous_box=box, carry_fn=lambda box=box: box,
             profile=profile, rng=np.random.default_rng([*rng_key, obj.m]), target=target, budget=budget,
-            last_class=state.last_class, clock=state.clock,
+            last_class=state.last_class, clock=state.clock, search=(len(cur.objects), 1),
         )
         trace.assist = "interpolate"
         if any(s.op == "class" for s in trace.steps):

@@ -6,7 +6,9 @@ platform's HTTP API), so both drivers run literally this code.
 
 Per object (``annotate_object``):
 
-1. The annotator "sees" the reference box with the profile's perception noise (``perceive``).
+1. The annotator sees the object as its points show it (``sane.effort.perception.perceive``) and
+   finds it in the frame: one fixation where the tool shows it (a carried box, a proposal on it),
+   else a visual search over the frame's objects (``search``; ``sane.effort.costs``).
 2. They take the first assist their configuration offers (``choose_assist``), in this order:
    - ``carry``: the object had a box on the previous frame, so the frame change already brought
      it here (every configuration carries: ``copy`` in baseline and oneclick, the motion model in
@@ -23,8 +25,10 @@ Per object (``annotate_object``):
    action and the next one is taken.
 3. A class key when the box's class is not the object's (drawn boxes take the tool's last class,
    one-click and proposals their guess, carried boxes keep theirs).
-4. Edits until the BEV IoU with the seen box reaches the target or the budget runs out
-   (``correct_steps``).
+4. A look at the box in each view it needs (``check_seconds``), then edits until the BEV IoU
+   with the seen box reaches the target or the budget runs out (``correct_steps``).
+
+Finding and checking cost time, not actions: ``ObjectTrace.looking``.
 """
 
 from __future__ import annotations
@@ -34,8 +38,8 @@ from collections.abc import Callable
 import numpy as np
 
 from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET, correct_steps, draw_steps
-from sane.effort.costs import Clock
-from sane.effort.operations import MIN_SIDE
+from sane.effort.costs import Clock, check_seconds, search_seconds
+from sane.effort.perception import Belief, perceive, reconcile
 from sane.effort.profiles import get_profile
 from sane.effort.steps import ObjectTrace, Step
 from sane.iou import bev_iou, bev_iou_matrix
@@ -47,25 +51,6 @@ __all__ = [
 
 ASSISTS = ("carry", "proposal", "oneclick", "draw")  # and "image_click" where a driver offers it
 PROPOSAL_ACCEPT_IOU = 0.5
-
-
-def perceive(reference_box, profile="skilled", rng=None) -> np.ndarray:
-    """The box the annotator sees: the reference with the profile's noise (``sane.effort.profiles``).
-
-    Noise scales with the object's range from the sensor; one draw of 7 normals per call, so the
-    result depends only on the rng's state.
-    """
-    prof = get_profile(profile)
-    rng = rng if rng is not None else np.random.default_rng(0)
-    ref = np.asarray(reference_box, dtype=np.float64).reshape(7)
-    r = float(np.hypot(ref[0], ref[1]))
-    z = rng.normal(0.0, 1.0, 7)
-    pos, size = float(prof.pos_sigma(r)), float(prof.size_sigma(r))
-    seen = ref.copy()
-    seen[:3] += pos * z[:3]
-    seen[3:6] = np.maximum(MIN_SIDE, ref[3:6] + size * z[3:6])
-    seen[6] = float(np.mod(ref[6] + float(prof.yaw_sigma(r, ref[3])) * z[6] + np.pi, 2 * np.pi) - np.pi)
-    return seen
 
 
 def best_proposal(seen, proposals) -> tuple[int | None, float]:
@@ -113,10 +98,13 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
                     oneclick_fn: Callable | None = None, carry_fn: Callable | None = None,
                     profile="skilled", rng=None, target: float = DEFAULT_TARGET,
                     budget: int = DEFAULT_BUDGET, last_class: str | None = None,
-                    clock: Clock | None = None, image_click_fn: Callable | None = None) -> ObjectTrace:
+                    clock: Clock | None = None, image_click_fn: Callable | None = None,
+                    search: tuple[int, int] | None = None) -> ObjectTrace:
     """Annotate one object end to end (see the module docstring); returns its ObjectTrace.
 
-    seen: (7,) what the annotator sees (``perceive``); cls: its class. previous_box: the track's
+    seen: what the annotator believes (``sane.effort.perception.believe``: a Belief, whose box they
+    set out to match and which an assist's box may settle, ``reconcile``), or a plain (7,) box they
+    are sure of; cls: its class. previous_box: the track's
     box on the previous frame, or None. carry_fn(): the box the tracker carried here (box, or
     (box, class)); without it the carry is a copy of previous_box. proposals: (K, 7) proposals
     shown on the frame, proposal_classes their classes. click: (3,) where the person clicks, or
@@ -125,12 +113,16 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     across objects (one is made per object otherwise). image_click_fn(): the box of the person's
     click in a camera image where the object shows ({"ok", "box", "class_name", "click"}: click is
     the 3D point the ray found, or one of oneclick_fn's forms); None: no camera sees the object.
+    search: (items, targets): the frame's objects and how many of them, this one included, have no
+    box yet, for the visual search that finds it where the tool does not show it; None: finding it
+    is not timed.
     """
     prof = get_profile(profile)
     rng = rng if rng is not None else np.random.default_rng(0)
     clock = clock if clock is not None else Clock(prof)
     clock.new_object()
-    seen = np.asarray(seen, dtype=np.float64).reshape(7)
+    belief = seen if isinstance(seen, Belief) else None
+    seen = np.asarray(belief.box if belief is not None else seen, dtype=np.float64).reshape(7)
     steps: list[Step] = []
     failed: list[str] = []
     has_previous = previous_box is not None
@@ -140,6 +132,8 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
         p_index, p_iou = best_proposal(seen, proposals)
     can_click = click is not None and oneclick_fn is not None
     can_image = image_click_fn is not None
+    shown = has_previous or ("proposals" in set(features) and p_index is not None and p_iou >= PROPOSAL_ACCEPT_IOU)
+    looking = 0.0 if search is None else search_seconds(search[0], search[1], shown, prof)
     box, box_cls, assist = None, None, "draw"
     while box is None:
         assist = choose_assist(features, has_previous=has_previous,
@@ -187,6 +181,9 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
             steps += draw_steps(seen, prof, rng, target=target, budget=max(1, budget - len(steps)), clock=clock)
             box, box_cls = steps[-1].box, last_class
     box = np.asarray(box, dtype=np.float64).reshape(7).copy()
+    looking += check_seconds("draw" if assist == "draw" else "assist", prof)
+    if belief is not None and assist != "draw":  # looking the assist's box over settles what it can
+        seen = reconcile(belief, box)
     if cls is not None and box_cls != cls and len(steps) < budget:
         steps.append(Step("class", "class", box.copy(), clock.tick("class", ("class",)),
                           action="class", class_name=cls))
@@ -197,4 +194,4 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     if steps[-1].box is not None:
         box = steps[-1].box.copy()
     iou = bev_iou(box, seen)
-    return ObjectTrace(steps, box, assist, bool(iou >= target), box_cls, float(iou), failed)
+    return ObjectTrace(steps, box, assist, bool(iou >= target), box_cls, float(iou), failed, looking)

@@ -70,17 +70,17 @@ def _annotate_frame(state, scene, prev, cur, params, rng_key, target, budget, pr
     gap = int(cur.frame.index - prev.frame.index) if prev is not None else 0
     here = list(carried.values())  # the frame change put every carried box on the frame
     final, age, records = {}, {}, []
-    for obj in cur.objects:
+    for i, obj in enumerate(cur.objects):
         previous = state.final.get(obj.track) if obj.track >= 0 else None
         props, prop_cls = _shown(cur, here) if "proposals" in state.features else (None, None)
         trace = annotate_object(
-            state.features, obj.seen, cls=obj.cls, previous_box=previous, proposals=props,
+            state.features, obj.belief, cls=obj.cls, previous_box=previous, proposals=props,
             proposal_classes=prop_cls, click=obj.click,
             oneclick_fn=(lambda _c, o=obj: cur.one_click(o)) if "oneclick" in state.features else None,
             image_click_fn=cur.image_fn(obj) if "oneclick" in state.features else None,
             carry_fn=(lambda t=obj.track: carried.get(t)) if previous is not None else None,
             profile=profile, rng=np.random.default_rng([*rng_key, obj.m]), target=target, budget=budget,
-            last_class=state.last_class, clock=state.clock,
+            last_class=state.last_class, clock=state.clock, search=(len(cur.objects), len(cur.objects) - i),
         )
         if trace.assist != "carry" or any(s.op == "class" for s in trace.steps):
             state.last_class = trace.class_name or state.last_class  # creating or classing sets it

@@ -57,6 +57,7 @@ class ObjectTrace:
     class_name: str | None = None  # the class the box ends with
     iou_seen: float = 0.0  # BEV IoU of the final box with what the annotator saw
     failed: list[str] = field(default_factory=list)  # assists tried first that gave no box
+    looking: float = 0.0  # seconds spent finding the object and checking its box (no action)
 
     @property
     def actions(self) -> int:
@@ -64,4 +65,5 @@ class ObjectTrace:
 
     @property
     def seconds(self) -> float:
-        return float(sum(s.seconds for s in self.steps))
+        """The hands' time (the steps) and the eyes' (``looking``)."""
+        return float(sum(s.seconds for s in self.steps)) + float(self.looking)

@@ -19,7 +19,8 @@ from sane.errors import InputError
 from sane.io import load_dataset, write_json_scene
 from sane.synthetic import SyntheticConfig, make_scene
 
-KEYS = {"actions_per_object", "seconds_per_object", "mean_iou", "recall_50", "per_class"}
+KEYS = {"actions_per_object", "seconds_per_object", "seconds_per_object_scaled", "looking_seconds_per_object",
+        "mean_iou", "recall_50", "per_class"}
 
 
 @pytest.fixture(scope="module")
@@ -50,9 +51,20 @@ def test_json_keys(result):
         assert KEYS <= set(conf)
         assert conf["objects"] == result["objects"]
         assert conf["reached"] >= 0.9  # the edits get nearly every object to the target
-        assert conf["actions_per_object"] >= 1.0  # every object costs at least its assist
+        # every object costs at least its assist (a carry counts its share of the frame key in actions_per_object)
+        assert conf["policy_actions_per_object"] >= 1.0
         assert "Car" in conf["per_class"] and KEYS - {"per_class"} <= set(conf["per_class"]["Car"])
     base, full = result["configurations"]["baseline"], result["configurations"]["full"]
+    # the paper's seconds beside the model's, scaled by the one time scale
+    paper = result["paper"]
+    assert set(paper) == set(CONFIGURATIONS) and paper["baseline"]["paper_seconds"] == 29.00
+    assert paper["full"]["paper_seconds"] == 9.48 and "paper_seconds" not in paper["oneclick"]  # Table 1: two rows
+    for name, conf in result["configurations"].items():
+        assert 0 < conf["looking_seconds_per_object"] < conf["seconds_per_object"]
+        assert conf["seconds_per_object_scaled"] == pytest.approx(conf["seconds_per_object"] * result["time_scale"],
+                                                                  abs=0.02)
+        assert paper[name]["model_ratio"] == pytest.approx(conf["seconds_per_object"] / base["seconds_per_object"],
+                                                           abs=1e-3)
     assert result["speedup_actions"] == pytest.approx(base["actions_per_object"] / full["actions_per_object"], rel=1e-2)
 
 

@@ -60,9 +60,10 @@ def test_which_configurations_interpolate():
     assert interpolation_method(("draw", "oneclick", "motion", "guided", "proposals")) == "guided"
 
 
-def test_a_long_straight_track_costs_fewer_actions_with_interpolation(runs):
-    """Ten frames of steady traffic: the fills save the motion model's per-frame edits, and the
-    guided fills end better than the guided carry (its actions are about the same)."""
+def test_a_long_straight_track_needs_fewer_edits_with_interpolation(runs):
+    """Ten frames of steady traffic: the fills save the motion model's per-frame edits (the K and
+    Shift+K presses they cost are another matter: whether they pay depends on how well the person
+    reads the object, sane.effort.perception), and the fills end at least as good as the carry."""
     (keyed, with_k), (_, carry) = runs[DEFAULT_KEYFRAME_EVERY], runs[None]
     for name in ("motion", "guided"):
         w, c = with_k[name], carry[name]
@@ -70,7 +71,7 @@ def test_a_long_straight_track_costs_fewer_actions_with_interpolation(runs):
         assert w["assists"]["interpolate"] > 0 and "interpolate" not in c["assists"]
         assert w["actions_by_kind"]["interpolate"] > 0 and "interpolate" not in c["actions_by_kind"]
         assert w["mean_iou"] >= c["mean_iou"]
-    assert with_k["motion"]["actions_per_object"] < carry["motion"]["actions_per_object"]
+    assert with_k["motion"]["actions_by_kind"]["drag"] < carry["motion"]["actions_by_kind"]["drag"]
     fills = [r for r in keyed if r["assist"] == "interpolate"]
     assert np.mean([r["iou"] for r in fills]) > 0.7  # the engine's fills are good boxes on their own
     assert all(r["gap"] >= 2 for r in fills)

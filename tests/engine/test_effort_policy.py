@@ -20,7 +20,6 @@ from sane.effort import (
     costs,
     draw_steps,
     operations,
-    perceive,
     seconds,
 )
 from sane.errors import InputError
@@ -145,17 +144,6 @@ def test_same_seed_same_steps():
     b = draw_steps(TRUCK, "crowd", rng(3))
     assert [s.action for s in a] == [s.action for s in b]
     assert all(np.array_equal(x.box, y.box) for x, y in zip(a, b))
-    assert not np.array_equal(perceive(CAR, "skilled", rng(1)), perceive(CAR, "skilled", rng(2)))
-    assert np.array_equal(perceive(CAR, "skilled", rng(1)), perceive(CAR, "skilled", rng(1)))
-
-
-def test_perception_is_noisier_for_the_crowd_and_far_away():
-    def spread(profile, box):
-        return np.std([perceive(box, profile, rng(s))[0] - box[0] for s in range(400)])
-    far = CAR.copy()
-    far[0] = 60.0
-    assert spread("crowd", CAR) > spread("skilled", CAR)
-    assert spread("skilled", far) > spread("skilled", CAR)
 
 
 # --- choose_assist / annotate_object -----------------------------------------------------------

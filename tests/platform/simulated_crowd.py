@@ -10,6 +10,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from io import StringIO
 
+import numpy as np
 from django.core.management import call_command
 
 from tasks.actions.tasks import create_tasks_for_scene
@@ -63,11 +64,25 @@ class CrowdRun:
     bodies: list = field(default_factory=list)  # (method, path, status, content type, body) of every response read
 
 
+def _idle_cut(a: Assignment) -> float:
+    """Seconds the timing's idle rule (tasks.timing.IDLE_AFTER_S) cut from the assignment's event
+    gaps: a worker looking over many carried boxes sends no event for a while."""
+    from tasks.models import AnnotationEvent
+    from tasks.timing import IDLE_AFTER_S
+
+    times = sorted((c or at).timestamp() for c, at in
+                   AnnotationEvent.objects.filter(assignment=a).values_list("client_time", "at"))
+    gaps = np.diff(times)
+    # the jump from the simulated session (PAST_HOURS back) to the server's own real-time records
+    # follows the session's closing "hidden" event and counts nothing anyway
+    return float(np.sum(np.clip(gaps[gaps < 3600.0] - IDLE_AFTER_S, 0.0, None)))
+
+
 def _assignment_facts(a: Assignment) -> dict:
     boxes = list(Box.objects.filter(assignment=a, deleted=False).select_related("frame"))
     return {"pk": a.pk, "status": a.status, "configuration": a.tool_config, "annotator": a.annotator_id,
             "actions": action_counts(a), "objects": len(boxes), "sources": Counter(b.source for b in boxes),
-            "time": annotation_time(a, boxes)}
+            "time": annotation_time(a, boxes), "idle_cut": _idle_cut(a)}
 
 
 def run_simulation(server: str, monkeypatch) -> CrowdRun:

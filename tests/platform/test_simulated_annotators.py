@@ -87,8 +87,10 @@ def test_simulated_crowd_end_to_end(crowd_run):
         assert a["objects"] == s.objects  # one live box per object annotated
         assert rows[a["configuration"]]["actions_per_object"] == pytest.approx(sum(s.actions.values()) / s.objects)
         # time per object is the modelled time: the simulated session plus at most the program's own run
-        # time (the server's real-time records of one-click, tracking and submit; see workers.simulated)
-        assert s.seconds <= a["time"]["seconds"] <= s.seconds + s.wall_seconds
+        # time (the server's real-time records of one-click, tracking and submit; see workers.simulated),
+        # less what the idle rule cuts where no event came for a while (checking carried boxes sends none)
+        assert a["idle_cut"] < 0.1 * s.seconds
+        assert s.seconds - a["idle_cut"] <= a["time"]["seconds"] <= s.seconds + s.wall_seconds
         assert a["time"]["source"] == "events"
     assert rows["baseline"]["actions_per_object"] > rows["full"]["actions_per_object"]
     assert rows["full"]["speedup_actions"] > 1.0

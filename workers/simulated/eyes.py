@@ -1,4 +1,4 @@
-"""A simulated worker's eyes: the reference boxes, straight from the database, seen with the profile's noise.
+"""A simulated worker's eyes: the reference boxes, straight from the database, read from the points.
 
 The reference boxes never travel through the API (no answer of it holds them); the simulation reads
 them here, as a person would see the objects in the points. Per frame:
@@ -8,7 +8,8 @@ them here, as a person would see the objects in the points. Per frame:
   Pedestrian, Cyclist with at least ``MIN_POINTS`` points) over the points the worker downloaded
   (the API's payload, decoded with ``sane.payload``), and each one's simulated click
   (``sane.metrics.simulated_click``, over the same points);
-- what the worker sees of each: ``sane.effort.policy.perceive`` with the profile.
+- what the worker believes of each: ``sane.effort.perception.believe`` over its points (those the
+  payload holds inside the reference box: what the browser shows) with the profile.
 
 Seeds follow the offline driver (``sane.effort.run``) so both runs of the policy draw alike: object m
 of frame k of the scene at position s is seen with ``default_rng([seed, 0, s, k, m])`` and annotated
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sane.effort.policy import perceive
+from sane.effort.perception import Belief, belief_rng, believe
 from sane.metrics import scored_objects, simulated_click
 from tasks.models import Assignment, ReferenceBox, Scene
 
@@ -36,7 +37,8 @@ class SeenObject:
     track: int  # the reference track (-1: none)
     cls: str
     ref: np.ndarray  # (7,) never sent anywhere; kept for the offline comparison
-    seen: np.ndarray  # (7,) what the worker sees
+    seen: np.ndarray  # (7,) what the worker believes, the box
+    belief: Belief  # and how sure they are of it
     click: np.ndarray | None
     range_m: float
     points: int
@@ -73,8 +75,11 @@ class Eyes:
         out = []
         for m in keep:
             ref = boxes[m]
-            seen = perceive(ref, self.profile, np.random.default_rng(self.key(frame_index, m, 0)))
-            out.append(SeenObject(int(m), int(rows[m].track_id), classes[m], ref, seen,
+            belief = believe(ref, points[inside[:, m], :3], classes[m], self.profile,
+                             np.random.default_rng(self.key(frame_index, m, 0)),
+                             belief_rng((self.seed, 0, self.scene_position, int(frame_index)),
+                                        int(rows[m].track_id), int(m)))
+            out.append(SeenObject(int(m), int(rows[m].track_id), classes[m], ref, belief.box, belief,
                                   simulated_click(points, ref, inside[:, m]), float(np.hypot(ref[0], ref[1])),
                                   int(inside[:, m].sum())))
         return sorted(out, key=lambda o: (o.range_m, o.m))

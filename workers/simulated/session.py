@@ -170,17 +170,19 @@ class Session:
 
     def annotate_frame(self, frame: _Frame, final: dict, result: SessionResult) -> dict:
         now: dict[int, tuple[int, str]] = {}
-        for obj in self.eyes.objects(frame.index, self.points):
+        objects = self.eyes.objects(frame.index, self.points)
+        for i, obj in enumerate(objects):
             before = final.get(obj.track) if obj.track >= 0 else None
-            record, track_uid = self.annotate(frame, obj, before)
+            record, track_uid = self.annotate(frame, obj, before, search=(len(objects), len(objects) - i))
             result.records.append(record)
             if obj.track >= 0 and track_uid is not None:
                 now[obj.track] = track_uid
             self.tool.flush()
         return now
 
-    def annotate(self, frame: _Frame, obj: SeenObject, before):
-        """One object: the policy with the API's assists, then its steps replayed; (record, (track, uid))."""
+    def annotate(self, frame: _Frame, obj: SeenObject, before, search: tuple[int, int] | None = None):
+        """One object: the policy with the API's assists, then its steps replayed; (record, (track, uid)).
+        ``search``: (the frame's objects, those without a box yet), as the offline driver passes."""
         tool, index = self.tool, frame.index
         previous_box = tool.boxes[before[1]].box.copy() if before is not None else None
         carried_uid = frame.carried.get(before[0]) if before is not None else None
@@ -202,13 +204,14 @@ class Session:
 
         last_class = tool.last_class
         trace = annotate_object(
-            self.features, obj.seen, cls=obj.cls, previous_box=previous_box,
+            self.features, obj.belief, cls=obj.cls, previous_box=previous_box,
             proposals=None if shown is None else np.array([p["box"] for p in shown], dtype=np.float64).reshape(-1, 7),
             proposal_classes=None if shown is None else [p["class_name"] for p in shown], click=obj.click,
             oneclick_fn=oneclick_fn if "oneclick" in self.features else None,
             carry_fn=carry_fn if previous_box is not None else None, profile=self.profile,
             rng=self.eyes.rng(index, obj.m), target=self.target, budget=self.budget, last_class=last_class,
-            clock=self.policy_clock)
+            clock=self.policy_clock, search=search)
+        self.clock.advance(trace.looking)  # finding the object and looking its box over: no request
         sent_before = sum(tool.actions.values())
         uid = self.replay(frame, trace, carried_uid, shown, answers)
         if uid is not None:
