@@ -14,6 +14,7 @@ import sys
 from sane.errors import SaneError
 
 BENCHMARKS = {
+    "autolabel": "sane.bench.autolabel",
     "effort": "sane.bench.effort",
     "interpolation": "sane.bench.interpolation",
     "iou": "sane.bench.iou",
