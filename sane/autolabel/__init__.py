@@ -6,7 +6,9 @@ track's boxes (one size, near faces kept, a smoothed trajectory, the heading fro
 shape, a confidence from the evidence). Pure numpy and scipy; no Django.
 """
 
-from sane.autolabel.pipeline import AutoLabels, AutoTrack, autolabel_scene
+from sane.autolabel.detect import Detections, detect_frame
+from sane.autolabel.pipeline import AutoLabels, AutoTrack, autolabel_scene, refine_linked
 from sane.autolabel.refine import refine_track
 
-__all__ = ["AutoLabels", "AutoTrack", "autolabel_scene", "refine_track"]
+__all__ = ["AutoLabels", "AutoTrack", "Detections", "autolabel_scene", "detect_frame", "refine_linked",
+           "refine_track"]

@@ -48,6 +48,39 @@ class AutoLabels:
                 np.array([tr.confidence for tr, _ in rows]), np.array([tr.track_id for tr, _ in rows]))
 
 
+def refine_linked(detections, linked, frames_points=None, poses=None, times=None) -> list[AutoTrack]:
+    """Each track of ``linked`` (``sane.proposals.link_tracks`` over ``detections``) refined from all
+    its frames (``refine_track``). ``frames_points``: the frames' points, read for each detection's
+    own returns where the detections keep their members (None: sizes from the boxes alone)."""
+    n = len(detections)
+    pose_list = [None] * n if poses is None else list(poses)
+    t = np.arange(n) * 0.1 if times is None else np.asarray(times, dtype=np.float64).reshape(-1)
+    rows: dict[int, list] = {}
+    for k, (d, ids) in enumerate(zip(detections, linked.track_ids)):
+        for i, key in enumerate(ids):
+            own = None
+            if d.members is not None and frames_points is not None:
+                own = np.asarray(frames_points[k])[np.asarray(d.members[i], dtype=np.int64), :3]
+            rows.setdefault(int(key), []).append((k, d.boxes[i], d.classes[i], float(d.scores[i]), True,
+                                                  float(d.counts[i]), own))
+    for k, fills in enumerate(linked.filled):
+        for key, box, cls, score in fills:
+            rows.setdefault(int(key), []).append((k, np.asarray(box, dtype=np.float64), cls, float(score), False,
+                                                  0.0, None))
+    tracks = []
+    for key in sorted(rows):
+        items = sorted(rows[key], key=lambda r: r[0])
+        ks = np.array([r[0] for r in items], dtype=np.int64)
+        boxes = np.array([r[1] for r in items])
+        det = np.array([r[4] for r in items], dtype=bool)
+        counts = np.array([r[5] for r in items])
+        extents = np.array([observed_extents(r[6], r[1]) if r[6] is not None else np.full(2, np.nan) for r in items])
+        ref = refine_track(boxes, [r[3] for r in items], [r[2] for r in items], det, counts,
+                           [pose_list[k] for k in ks], t[ks], extents)
+        tracks.append(AutoTrack(key, ks, ref.boxes, ref.class_name, ref.confidence, ref.moving, det))
+    return tracks
+
+
 def autolabel_scene(frames_points, poses=None, times=None, *, scorer=None, sensor=None,
                     detections=None) -> AutoLabels:
     """Track proposals for a sequence: ``frames_points`` a list of (N, >=3) arrays (each in its
@@ -73,27 +106,7 @@ def autolabel_scene(frames_points, poses=None, times=None, *, scorer=None, senso
     linked = link_tracks([d.boxes for d in dets], [d.classes for d in dets],
                          poses=pose_list if frame == WORLD else None, timestamps=t, gate=LINK_GATE,
                          max_gap=LINK_MAX_GAP, scores_per_frame=[d.scores for d in dets])
-    rows: dict[int, list] = {}
-    for k, (d, ids) in enumerate(zip(dets, linked.track_ids)):
-        for i, key in enumerate(ids):
-            own = None if d.members is None else np.asarray(pts[k])[np.asarray(d.members[i], dtype=np.int64), :3]
-            rows.setdefault(int(key), []).append((k, d.boxes[i], d.classes[i], float(d.scores[i]), True,
-                                                  float(d.counts[i]), own))
-    for k, fills in enumerate(linked.filled):
-        for key, box, cls, score in fills:
-            rows.setdefault(int(key), []).append((k, np.asarray(box, dtype=np.float64), cls, float(score), False,
-                                                  np.nan, None))
-    tracks = []
-    for key in sorted(rows):
-        items = sorted(rows[key], key=lambda r: r[0])
-        ks = np.array([r[0] for r in items], dtype=np.int64)
-        boxes = np.array([r[1] for r in items])
-        det = np.array([r[4] for r in items], dtype=bool)
-        counts = np.nan_to_num(np.array([r[5] for r in items]))  # a filled box: no detection's count
-        extents = np.array([observed_extents(r[6], r[1]) if r[6] is not None else np.full(2, np.nan) for r in items])
-        ref = refine_track(boxes, [r[3] for r in items], [r[2] for r in items], det, counts,
-                           [pose_list[k] for k in ks], t[ks], extents)
-        tracks.append(AutoTrack(key, ks, ref.boxes, ref.class_name, ref.confidence, ref.moving, det))
+    tracks = refine_linked(dets, linked, pts, pose_list, t)
     done = time.perf_counter()
     return AutoLabels(tracks, dets, frame, done - started,
                       {"detect": detected_at - started, "link_refine": done - detected_at})

@@ -1,4 +1,5 @@
-"""Precompute: per-frame segmentation and automatic box proposals, then per-scene track linking.
+"""Precompute: per-frame segmentation and automatic box proposals, then per-scene track linking
+and the scene's track proposals (each linked track refined from all its frames, ``sane.autolabel``).
 
 Every step is keyed by (frame or scene, step, model version) in PrecomputeRun: a step that already
 ran is skipped, and a step that died half-way left nothing (each writes in one transaction), so a
@@ -21,6 +22,7 @@ from django.db import IntegrityError, transaction
 from django.db.models import F
 
 from sane import proposals
+from sane.autolabel import Detections, refine_linked
 from sane.oneclick import build_context
 from tasks.actions import segmenters
 from tasks.actions.annotation.contexts import precomputed_segmentation, store_frame_context
@@ -126,6 +128,10 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
     poses = [f.pose_array() for f in frames] if scene.has_poses else None
     times = [f.timestamp if f.timestamp is not None else 0.1 * f.index for f in frames]
     linked = proposals.link_tracks(boxes, classes, poses=poses, timestamps=times, scores_per_frame=scores)
+    # each linked track refined from all its frames: the scene's track proposals (sane.autolabel)
+    detections = [Detections(b, c, s, np.array([r.point_count for r in rows], dtype=np.int64))
+                  for b, c, s, rows in zip(boxes, classes, scores, rows_by_frame)]
+    refined = refine_linked(detections, linked, poses=poses, times=times)
     # gaps are filled only on frames of this version: a rerun that left a worker's frame alone adds nothing there
     done = set(PrecomputeRun.objects.filter(scene=scene, step=FRAME_STEP, model_version=version)
                .values_list("frame_id", flat=True))
@@ -143,14 +149,30 @@ def precompute_tracks(scene_id: int, version: str) -> dict:
                 for fi, items in enumerate(linked.filled) if frames[fi].pk in done
                 for i, (key, box, cls, score) in enumerate(items)
             ])
+            Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACK, model_version=version).delete()
+            Proposal.objects.bulk_create(_track_rows(frames, refined, done, version))
             PrecomputeRun.objects.create(scene=scene, frame=None, step=TRACKS_STEP, model_version=version,
                                          seconds=time.perf_counter() - started,
-                                         info={"tracks": int(linked.n_tracks)})
+                                         info={"tracks": int(linked.n_tracks), "track_proposals": len(refined)})
     except IntegrityError:  # another delivery of the same job finished first: the scene is ready
         mark_scene(scene_id, Scene.Status.READY, "", progress=1.0)
         return {"scene": scene_id, "skipped": True}
     mark_scene(scene_id, Scene.Status.READY, "", progress=1.0)
     return {"scene": scene_id, "tracks": int(linked.n_tracks)}
+
+
+def _track_rows(frames, refined, done: set, version: str) -> list[Proposal]:
+    """The refined tracks' boxes as TRACK proposals, on the frames of this version; ordinal by
+    track then frame, the track's confidence as each box's score."""
+    per_frame: dict[int, list] = {}
+    for tr in refined:
+        for k, box in zip(tr.frames, tr.boxes):
+            if frames[int(k)].pk in done:
+                per_frame.setdefault(int(k), []).append((tr, box))
+    return [Proposal(frame=frames[k], kind=Proposal.Kind.TRACK, ordinal=i, track_key=int(tr.track_id),
+                     class_name=tr.class_name, score=float(tr.confidence), model_name="autolabel",
+                     model_version=version, **Proposal.geometry_kwargs(box))
+            for k, items in sorted(per_frame.items()) for i, (tr, box) in enumerate(items)]
 
 
 def reset_progress(scene: Scene) -> None:

@@ -193,6 +193,7 @@ class Proposal(BoxGeometry):
     class Kind(models.TextChoices):
         AUTO = "auto", "automatic box"
         TRACKED = "tracked", "tracked box"
+        TRACK = "track", "track proposal"  # a refined box of a whole auto-labelled track (sane.autolabel)
 
     frame = models.ForeignKey(Frame, on_delete=models.CASCADE, related_name="proposals")
     kind = models.CharField(max_length=20, choices=Kind.choices)

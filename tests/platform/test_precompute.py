@@ -40,6 +40,44 @@ def test_eager_precompute_stores_proposals_and_tracks(media_dir, settings):
 
 
 @pytest.mark.django_db
+def test_the_scene_gets_its_track_proposals_once(media_dir):
+    """Each linked track refined from all its frames is stored as TRACK proposals (one box per frame
+    of the track, the track's confidence as the score); running the step again changes nothing, and
+    recomputing it from scratch gives the same rows. The tool's proposals answer keeps them apart."""
+    scene = _import_synthetic(4)
+    start_precompute(scene)
+    version = precompute.model_version()
+    rows = Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACK, model_version=version)
+    assert rows.exists()
+
+    def facts():
+        return sorted((r.frame.index, r.track_key, r.class_name, round(r.score, 9),
+                       tuple(round(float(v), 9) for v in r.as_array()))
+                      for r in Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACK)
+                      .select_related("frame"))
+
+    before = facts()
+    keys = {k for _, k, *_ in before}
+    assert len(keys) >= 3 and all(0.0 <= r[3] <= 1.0 for r in before)
+    for key in keys:  # a track's boxes: one per frame, one class, one confidence, one size
+        mine = [r for r in before if r[1] == key]
+        assert len({r[0] for r in mine}) == len(mine) and len({r[2] for r in mine}) == 1
+        assert len({r[3] for r in mine}) == 1 and len({r[4][3:6] for r in mine}) == 1
+    assert precompute.precompute_tracks(scene.pk, version)["skipped"]
+    assert facts() == before
+    PrecomputeRun.objects.filter(scene=scene, frame=None, step=precompute.TRACKS_STEP).delete()
+    precompute.precompute_tracks(scene.pk, version)
+    assert facts() == before
+    info = PrecomputeRun.objects.get(scene=scene, frame=None, step=precompute.TRACKS_STEP).info
+    assert info["track_proposals"] == len(keys)
+    from tasks.actions.annotation.engine import frame_proposals
+    from tests.platform.test_api import make_assignment
+
+    answer = frame_proposals(make_assignment(scene, end=3), 0)
+    assert answer and all(p["kind"] != Proposal.Kind.TRACK for p in answer)
+
+
+@pytest.mark.django_db
 def test_frame_job_twice_is_a_no_op(media_dir):
     scene = _import_synthetic(1)
     frame = scene.frames.get()

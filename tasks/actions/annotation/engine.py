@@ -29,7 +29,7 @@ from tasks.actions.annotation.boxes import _record, clean_geometry, clean_track_
 from tasks.actions.annotation.contexts import _is_cached, frame_context
 from tasks.actions.annotation.settings import TRACKERS, tool_settings
 from tasks.actions.frames import load_frame_points
-from tasks.models import Assignment, Box, Frame
+from tasks.models import Assignment, Box, Frame, Proposal
 
 
 def oneclick_params(assignment: Assignment, overrides: dict | None = None):
@@ -281,7 +281,9 @@ def frame_proposals(assignment: Assignment, frame_index: int) -> list[dict]:
     if version is None:
         return []
     ontology = set(assignment.task.scene.project.ontology or [])
-    rows = frame.proposals.filter(model_version=version).order_by("kind", "ordinal")
+    # the scene's track proposals (Proposal.Kind.TRACK) are not per-frame proposals: no tool shows them yet
+    rows = (frame.proposals.filter(model_version=version).exclude(kind=Proposal.Kind.TRACK)
+            .order_by("kind", "ordinal"))
     return [{"id": p.pk, "kind": p.kind, "class_name": p.class_name if p.class_name in ontology else None,
              "score": float(p.score), "point_count": p.point_count, "track_key": p.track_key,
              "box": [float(v) for v in p.as_array()]} for p in rows]
