@@ -129,17 +129,6 @@ def _pct(values, q) -> float:
     return round(float(np.percentile(values, q)), 2) if len(values) else 0.0
 
 
-def _ctx_mb(ctx) -> float:
-    """Megabytes of the arrays a cached context holds (the frame's points included)."""
-    seen, total = set(), 0
-    for obj in (ctx, ctx.segmentation, ctx.ground, ctx.range_image):
-        for v in vars(obj).values():
-            if isinstance(v, np.ndarray) and id(v) not in seen:
-                seen.add(id(v))
-                total += v.nbytes
-    return round(total / 1e6, 1)
-
-
 def measure(folder: Path, min_points: int = 20, precompute: bool = True) -> dict:
     """Import the one-frame scene at ``folder`` into the configured database and storage, then time
     its context, precompute and one-click (Django must be set up; see the module docstring)."""
@@ -175,7 +164,7 @@ def measure(folder: Path, min_points: int = 20, precompute: bool = True) -> dict
     t0 = time.perf_counter()
     ctx = contexts.load_or_build_context(frame)
     out["context_load_s"] = round(time.perf_counter() - t0, 2)
-    out["context_cached_mb"] = _ctx_mb(ctx)
+    out["context_cached_mb"] = round(contexts.context_nbytes(ctx) / 1e6, 1)
     if precompute:
         t0 = time.perf_counter()
         info = pre.precompute_frame(frame.pk, pre.model_version())

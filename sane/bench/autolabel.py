@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from sane.autolabel import autolabel_scene
+from sane.bench.oneclick import HEADING_TOL
 from sane.bench.proposals import evaluable
 from sane.boxes import transform_boxes
 from sane.errors import InputError
@@ -37,7 +38,6 @@ from sane.io import load_dataset
 from sane.iou import bev_iou_matrix
 from sane.metrics import class_group, scored_objects
 
-HEADING_TOL = np.deg2rad(30.0)
 MATCH_IOU = 0.5  # a refined box on a reference for recall, heading and identity
 MOVING_MIN_DISPLACEMENT = 2.0  # m, a reference track that moves (world frame)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from django.core.files.storage import default_storage
 from django.utils import timezone
 
-from tasks.actions.frames import save_file
+from tasks.actions.frames import delete_folder, save_file
 from tasks.models import SegmenterModel, TrainingRun
 
 
@@ -48,14 +48,7 @@ def load_checkpoint(run: TrainingRun, seed: int) -> bytes | None:
 
 def clear_checkpoints(run_id: int) -> int:
     """Delete every file in the run's folder (a finished run needs none); returns how many."""
-    folder = run_folder(run_id)
-    try:
-        _, names = default_storage.listdir(folder)
-    except (FileNotFoundError, NotADirectoryError):
-        return 0
-    for n in names:
-        default_storage.delete(f"{folder}/{n}")
-    return len(names)
+    return delete_folder(run_folder(run_id))
 
 
 def store_model_file(version: str, blob: bytes) -> str:
