@@ -8,7 +8,8 @@ annotators and the effort benchmark (``sane.effort``), so all three mean the sam
 - ``oneclick``: click one point of an object, get its box;
 - ``motion``: the motion-model tracker carries boxes to the next frame;
 - ``guided``: guided tracking (motion model, search over the points, backtracking);
-- ``proposals``: precomputed boxes to accept.
+- ``proposals``: precomputed boxes to accept;
+- ``tracks``: whole tracks pre-labelled offboard (``sane.autolabel``) to accept on all their frames.
 
 Every configuration can carry a box to the next frame by copying it (the paper's baseline has
 "copy to the next frame"), so ``copy`` is always among its trackers.
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 from sane.errors import InputError
 
-FEATURES = ("draw", "oneclick", "motion", "guided", "proposals")
+FEATURES = ("draw", "oneclick", "motion", "guided", "proposals", "tracks")
 
 CONFIGURATIONS = {
     "baseline": ("draw",),
@@ -26,6 +27,7 @@ CONFIGURATIONS = {
     "motion": ("draw", "motion"),
     "guided": ("draw", "motion", "guided"),
     "full": ("draw", "oneclick", "motion", "guided", "proposals"),
+    "auto": ("draw", "oneclick", "motion", "guided", "proposals", "tracks"),  # not in the paper (issue 29)
 }
 
 TRACKERS = ("copy", "motion", "guided")  # sane.tracking.METHODS, weakest first

@@ -1,7 +1,7 @@
 """An assignment's tool configuration as the platform reads it: ``sane.configurations`` is the single source.
 
 ``Assignment.tool_config`` holds a configuration name (``baseline``, ``oneclick``, ``motion``,
-``guided``, ``full``). Values written before configurations had names are still read:
+``guided``, ``full``, ``auto``). Values written before configurations had names are still read:
 
 - ``all`` or empty: ``full``; ``manual``, ``none``: ``baseline``;
 - feature lists joined by ``+`` (or commas, spaces), e.g. ``oneclick+tracking``; the old feature

@@ -19,6 +19,7 @@ urlpatterns = [
     path(F + "track/", views.Track.as_view(), name="api-track"),
     path(F + "carry/", views.Carry.as_view(), name="api-carry"),
     path(F + "interpolate/", views.Interpolate.as_view(), name="api-interpolate"),
+    path(A + "track-proposals/", views.TrackProposals.as_view(), name="api-track-proposals"),
     path(A + "track-size/", views.TrackSize.as_view(), name="api-track-size"),
     path(A + "boxes/", views.BoxList.as_view(), name="api-boxes"),
     path(A + "boxes/<uuid:uid>/", views.BoxDetail.as_view(), name="api-box"),

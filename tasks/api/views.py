@@ -133,6 +133,13 @@ class FrameProposals(AssignmentAPIView):
         return Response(act.frame_proposals(self.assignment(pk), index))
 
 
+class TrackProposals(AssignmentAPIView):
+    @extend_schema(tags=TAG, responses={200: s.TrackProposalSerializer(many=True), **_errors(403, 404)},
+                   summary="The task's whole-track pre-labels (the auto tool), doubtful first")
+    def get(self, request, pk):
+        return Response(act.track_proposals(self.assignment(pk)))
+
+
 class OneClick(AssignmentAPIView):
     throttle_classes = [OneClickThrottle]
 

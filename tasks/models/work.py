@@ -117,6 +117,7 @@ class Box(BoxGeometry):
         ONE_CLICK = "one_click", "one-click"
         TRACKED = "tracked", "tracked"
         PROPOSAL = "proposal", "accepted proposal"
+        TRACK = "track", "accepted track proposal"  # a box of a whole pre-labelled track (the ``auto`` tool)
 
     assignment = models.ForeignKey(Assignment, on_delete=models.CASCADE, related_name="boxes")
     frame = models.ForeignKey(Frame, on_delete=models.CASCADE, related_name="boxes")

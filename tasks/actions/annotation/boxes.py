@@ -129,6 +129,8 @@ def create_box(assignment: Assignment, *, frame: int, box, class_name: str, sour
         require_feature(assignment, "oneclick")
     elif source == Box.Source.PROPOSAL:
         require_feature(assignment, "proposals")
+    elif source == Box.Source.TRACK:
+        require_feature(assignment, "tracks")
     if uid is not None:
         existing = Box.objects.filter(assignment=assignment, uid=uid).select_related("frame").first()
         if existing is not None:

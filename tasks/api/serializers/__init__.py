@@ -13,6 +13,8 @@ from tasks.api.serializers.assignment import (
     SettingsSerializer,
     SubmitResponseSerializer,
     TimingSerializer,
+    TrackProposalFrameSerializer,
+    TrackProposalSerializer,
 )
 from tasks.api.serializers.assists import (
     BoxGeometryRequestSerializer,
@@ -109,6 +111,8 @@ __all__ = [
     "OneClickRequestSerializer",
     "OneClickResponseSerializer",
     "ProposalSerializer",
+    "TrackProposalFrameSerializer",
+    "TrackProposalSerializer",
     "RefusedEventSerializer",
     "SettingsSerializer",
     "SizedBoxSerializer",

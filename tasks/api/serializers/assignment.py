@@ -79,6 +79,19 @@ class ProposalSerializer(serializers.Serializer):
     box = seven()
 
 
+class TrackProposalFrameSerializer(serializers.Serializer):
+    frame = serializers.IntegerField()
+    box = seven()
+    point_count = serializers.IntegerField()
+
+
+class TrackProposalSerializer(serializers.Serializer):
+    key = serializers.IntegerField(help_text="the track within the scene")
+    class_name = serializers.CharField(allow_null=True)
+    confidence = serializers.FloatField(help_text="0..1 from the track's evidence; the list sorts by it, lowest first")
+    frames = TrackProposalFrameSerializer(many=True)
+
+
 class SubmitResponseSerializer(serializers.Serializer):
     status = serializers.CharField()
     submitted_at = serializers.DateTimeField()
