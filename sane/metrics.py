@@ -10,6 +10,7 @@ import numpy as np
 
 from sane.boxes import points_in_box, points_in_boxes, to_box_frame
 from sane.scene import SCORED_CLASSES, VEHICLE_CLASSES
+from sane.segmentation.targets import in_image_regions
 
 CLICK_MIN_HEIGHT_ABOVE_BOTTOM = 0.3  # metres: the simulated click ignores the lowest 30 cm
 
@@ -92,3 +93,15 @@ def per_class_summary(ious, classes) -> dict:
 def percentile_ms(seconds, q: float) -> float:
     s = np.asarray(seconds, dtype=np.float64)
     return float(np.percentile(s, q) * 1000.0) if s.size else 0.0
+
+
+def evaluable(frame, boxes: np.ndarray, counts: np.ndarray, min_points: int) -> np.ndarray:
+    """Mask of the proposals the tool could show and KITTI's labels can judge."""
+    keep = counts >= min_points
+    if frame.calib is None or not len(boxes):
+        return keep
+    centres = boxes[:, :3]
+    keep &= frame.calib.in_image(centres)
+    if len(frame.labels.dontcare):
+        keep &= ~in_image_regions(frame.calib.project(centres)[0], frame.labels.dontcare)
+    return keep

@@ -10,7 +10,10 @@ The browser records one ``action`` event for every user action that creates or c
 - ``draw``: a box drawn by hand;
 - ``accept``: accepting a proposal (Enter), or all shown ones at once (Shift+P, one action);
 - ``carry``: carrying boxes to the next frame (→/N, or T), one action for all boxes carried;
-- ``class``: setting a box's class (a number key or the class list).
+- ``class``: setting a box's class (a number key or the class list);
+- ``accept_track``: accepting a whole-track pre-label (the ``auto`` tool): its boxes on all its
+  frames, one action;
+- ``reject_track``: rejecting one (hidden on all its frames), one action.
 
 ``actions_per_object`` = the assignment's action events / its live objects (the same objects as time
 per object, ``tasks.timing.annotation_time``: one per frame and track, so a carried box counts again).
@@ -24,7 +27,7 @@ from collections import Counter
 from tasks.models import AnnotationEvent, Assignment
 
 ACTION_KIND = "action"
-ACTION_WHATS = ("key", "drag", "click", "draw", "accept", "carry", "class")
+ACTION_WHATS = ("key", "drag", "click", "draw", "accept", "carry", "class", "accept_track", "reject_track")
 
 
 def action_counts(assignment: Assignment) -> Counter:

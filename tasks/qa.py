@@ -22,8 +22,10 @@ import json
 from dataclasses import dataclass, field
 
 from sane.qa import QA_VERSION, Annotation, QAParams, QAResult, aggregate, quality
+from sane.qa.prelabels import UNCHANGED_TOL_M, cluster_independence, prelabel_marks, worker_use
 from tasks.effort import actions_per_object
 from tasks.models import AnnotationTask, Assignment, Box, ConsensusBox, QAReport, ReferenceBox
+from tasks.prelabels import shown_prelabels
 from tasks.timing import annotation_time
 
 QA_PARAMS = QAParams()
@@ -258,9 +260,27 @@ def compute(task: AnnotationTask, assignments=None) -> dict:
             "actions": actions_per_object(a, boxes[w]),
             "quality": _quality(result, w),
         }
+    data["prelabels"] = prelabel_report(task, boxes, result, refs, gold)
+    for w, use in data["prelabels"]["workers"].items():
+        info[w]["prelabels"] = use
     data["assignments"] = info
     return {"key": report_key(task, assignments, boxes, refs), "result": result, "data": data,
             "boxes": boxes, "assignments": assignments}
+
+
+def prelabel_report(task: AnnotationTask, boxes, result: QAResult, refs, gold) -> dict:
+    """Shared acceptance apart from independent agreement (``sane.qa.prelabels``): per worker the
+    share of boxes and tracks taken from a pre-label as it came and the unchecked ones gold caught
+    (``unchecked``: any), per cluster its independent support."""
+    subs = submissions_from(boxes)
+    marks = prelabel_marks(subs, shown_prelabels(task))
+    workers = worker_use(subs, marks, reference_from(refs) if gold else None, gold)
+    for use in workers.values():
+        use["unchecked"] = use["unchecked_errors"] > 0
+    clusters = cluster_independence(result.clusters, marks)
+    return {"workers": workers, "clusters": clusters,
+            "shared_only_clusters": sum(c["shared_only"] for c in clusters),
+            "tolerance_m": UNCHANGED_TOL_M}
 
 
 def _quality(result: QAResult, w: str) -> float | None:

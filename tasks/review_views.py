@@ -160,7 +160,8 @@ def _worker_rows(report, task: AnnotationTask) -> list[dict]:
                     "agreement": (data.get("agreement") or {}).get(w) or {},
                     "gold": (data.get("gold") or {}).get(w) or {}, "time": info.get("time") or {},
                     "trust": trust.get(info.get("annotator")),
-                    "tracks": ((data.get("agreement_tracks") or {}).get(w) or {})})
+                    "tracks": ((data.get("agreement_tracks") or {}).get(w) or {}),
+                    "prelabels": (((data.get("prelabels") or {}).get("workers") or {}).get(w) or {})})
     return out
 
 
@@ -205,12 +206,16 @@ def task_review(request, pk: int):
     labels = {w["key"]: w["label"] for w in workers}
     clusters = _cluster_info(report)
     boxes = []
+    independence = ((report.data or {}).get("prelabels") or {}).get("clusters") or [] if report else []
     if report:
         for cb in report.boxes.filter(frame=frame).order_by("cluster"):
             info = clusters[cb.cluster] if 0 <= cb.cluster < len(clusters) else {}
             members = {m["worker"]: m["iou"] for m in info.get("members", [])}
+            alone = independence[cb.cluster] if 0 <= cb.cluster < len(independence) else {}
             boxes.append({"row": cb, "in_result": info.get("in_result", False),
                           "weighted": info.get("weighted_agreement"),
+                          "shared_only": bool(alone.get("shared_only")),
+                          "independent": alone.get("independent_support"),
                           "members": [{"label": labels.get(w["key"], w["key"]), "colour": w["colour"],
                                        "iou": members.get(w["key"])} for w in workers],
                           "geometry": [(f, getattr(cb, f)) for f in GEOMETRY]})

@@ -54,7 +54,8 @@ from sane.io import load_dataset
 from sane.metrics import class_group, summarize_ious
 from sane.metrics import range_band as metrics_range_band
 
-ASSISTS = ("carry", "proposal", "oneclick", "draw", "interpolate", "image_click")  # "interpolate": a filled box
+# "interpolate": a filled box; "track": an accepted whole-track pre-label's (the auto tool)
+ASSISTS = ("carry", "proposal", "oneclick", "draw", "interpolate", "image_click", "track")
 RANGE_BANDS = (10.0, 20.0, 30.0, 40.0)  # metres: 0-10, 10-20, 20-30, 30-40, 40+
 AGE_BANDS = ((0, 0, "0"), (1, 1, "1"), (2, 2, "2"), (3, 5, "3-5"), (6, 10**9, "6+"))
 
@@ -176,6 +177,8 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile,
             entry["assists"]["interpolate"] = sum(r["assist"] == "interpolate" for r in recs)
         if image_click:
             entry["assists"]["image_click"] = sum(r["assist"] == "image_click" for r in recs)
+        if "tracks" in features_of(name):
+            entry["assists"]["track"] = sum(r["assist"] == "track" for r in recs)
         kinds = sorted({k for r in recs for k in r["kinds"]})
         entry["actions_by_kind"] = {k: _mean([r["kinds"].get(k, 0) for r in recs]) for k in kinds}
         entry["frame_changes"] = frame_changes[name]
@@ -197,6 +200,14 @@ def summarize(records: list[dict], frame_changes: dict, target: float, profile,
         out["speedup_seconds"] = round(base["seconds_per_object"] / max(full["seconds_per_object"], 1e-9), 3)
         out["goals"] = {"full_4x_fewer_actions": out["speedup_actions"] >= 4.0,
                         "full_iou_at_least_baseline": full["mean_iou"] >= base["mean_iou"]}
+    if "baseline" in conf and "auto" in conf:  # issue 29: whole tracks pre-labelled
+        base, auto = conf["baseline"], conf["auto"]
+        out["speedup_actions_auto"] = round(base["actions_per_object"] / max(auto["actions_per_object"], 1e-9), 3)
+        out["speedup_seconds_auto"] = round(base["seconds_per_object"] / max(auto["seconds_per_object"], 1e-9), 3)
+        out.setdefault("goals", {}).update({
+            "auto_4x_fewer_actions": out["speedup_actions_auto"] >= 4.0,
+            "auto_4x_fewer_seconds": out["speedup_seconds_auto"] >= 4.0,
+            "auto_iou_at_least_baseline": auto["mean_iou"] >= base["mean_iou"]})
     if "guided" in conf and "motion" in conf:
         tracked = conf["guided"]["assists"]["carry"] > 0  # one-frame folders track nothing: no verdict
         out.setdefault("goals", {})["guided_fewer_actions_than_motion"] = (

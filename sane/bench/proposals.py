@@ -24,10 +24,9 @@ import numpy as np
 
 from sane.io import load_dataset
 from sane.iou import bev_iou_matrix
-from sane.metrics import scored_objects
+from sane.metrics import evaluable, scored_objects
 from sane.proposals import MIN_SHOWN_SCORE, NO_SCORER, objectness, propose_frame
 from sane.segmentation import get_segmenter
-from sane.segmentation.targets import in_image_regions
 
 SHOWN_MIN_POINTS = 40  # the annotation tool's rule (static/annotate/proposals.js PROPOSAL_MIN_POINTS)
 SWEEP = (0.05, 0.1, 0.2, 0.3, 0.5)  # other thresholds reported, to pick one on a held-out folder
@@ -41,18 +40,6 @@ def average_precision(scores: np.ndarray, truth: np.ndarray) -> float:
     hits = truth[order]
     precision = np.cumsum(hits) / np.arange(1, hits.size + 1)
     return float(precision[hits].sum() / hits.sum())
-
-
-def evaluable(frame, boxes: np.ndarray, counts: np.ndarray, min_points: int) -> np.ndarray:
-    """Mask of the proposals the tool could show and KITTI's labels can judge."""
-    keep = counts >= min_points
-    if frame.calib is None or not len(boxes):
-        return keep
-    centres = boxes[:, :3]
-    keep &= frame.calib.in_image(centres)
-    if len(frame.labels.dontcare):
-        keep &= ~in_image_regions(frame.calib.project(centres)[0], frame.labels.dontcare)
-    return keep
 
 
 def evaluate_proposals(scenes, scorers: dict, min_score: float = MIN_SHOWN_SCORE, match_iou: float = 0.3,

@@ -140,6 +140,9 @@ class _ConfigState:
     age: dict = field(default_factory=dict)  # track -> frames it has had a box in a row
     last_class: str | None = INITIAL_CLASS
     frame_changes: int = 0
+    shown: object = None  # the auto tool's track proposals (sane.effort.autotracks.ShownTracks), else None
+    owed_seconds: float = 0.0  # rejecting false tracks, not yet charged to any object
+    owed_actions: float = 0.0
 
 
 def _shown(assists: FrameAssists, boxes_here: list) -> tuple:

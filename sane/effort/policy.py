@@ -9,7 +9,10 @@ Per object (``annotate_object``):
 1. The annotator sees the object as its points show it (``sane.effort.perception.perceive``) and
    finds it in the frame: one fixation where the tool shows it (a carried box, a proposal on it),
    else a visual search over the frame's objects (``search``; ``sane.effort.costs``).
-2. They take the first assist their configuration offers (``choose_assist``), in this order:
+2. With ``auto``, a box an accepted whole track put on the frame is kept as it is (``track_fn``:
+   no action, selected only for an edit), and an object without a box on the previous frame takes
+   the undecided track on it (``track_offer``, one action for all the track's frames). Otherwise
+   they take the first assist their configuration offers (``choose_assist``), in this order:
    - ``carry``: the object had a box on the previous frame, so the frame change already brought
      it here (every configuration carries: ``copy`` in baseline and oneclick, the motion model in
      motion, guided tracking in guided and full; the tool hides proposals under a box, so a
@@ -49,7 +52,7 @@ __all__ = [
     "annotate_object", "best_proposal", "choose_assist", "correct_steps", "draw_steps", "perceive",
 ]
 
-ASSISTS = ("carry", "proposal", "oneclick", "draw")  # and "image_click" where a driver offers it
+ASSISTS = ("carry", "track", "proposal", "oneclick", "draw")  # and "image_click" where a driver offers it
 PROPOSAL_ACCEPT_IOU = 0.5
 
 
@@ -99,7 +102,8 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
                     profile="skilled", rng=None, target: float = DEFAULT_TARGET,
                     budget: int = DEFAULT_BUDGET, last_class: str | None = None,
                     clock: Clock | None = None, image_click_fn: Callable | None = None,
-                    search: tuple[int, int] | None = None) -> ObjectTrace:
+                    search: tuple[int, int] | None = None, track_fn: Callable | None = None,
+                    track_offer: tuple | None = None) -> ObjectTrace:
     """Annotate one object end to end (see the module docstring); returns its ObjectTrace.
 
     seen: what the annotator believes (``sane.effort.perception.believe``: a Belief, whose box they
@@ -115,7 +119,10 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     the 3D point the ray found, or one of oneclick_fn's forms); None: no camera sees the object.
     search: (items, targets): the frame's objects and how many of them, this one included, have no
     box yet, for the visual search that finds it where the tool does not show it; None: finding it
-    is not timed.
+    is not timed. track_fn(): the box an accepted whole track (the ``auto`` tool) already put here
+    (box, or (box, class)); it is kept as it is, selected only when it needs an edit. track_offer:
+    (box, class, BEV IoU with what is seen) of the undecided track on the object, accepted on all
+    its frames with one action where the IoU reaches ``PROPOSAL_ACCEPT_IOU``.
     """
     prof = get_profile(profile)
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -132,9 +139,19 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
         p_index, p_iou = best_proposal(seen, proposals)
     can_click = click is not None and oneclick_fn is not None
     can_image = image_click_fn is not None
-    shown = has_previous or ("proposals" in set(features) and p_index is not None and p_iou >= PROPOSAL_ACCEPT_IOU)
+    present = _as_result(track_fn()) if track_fn is not None else (None, None)
+    offered = ("tracks" in set(features) and not has_previous and track_offer is not None
+               and track_offer[0] is not None and track_offer[2] >= PROPOSAL_ACCEPT_IOU)
+    shown = (has_previous or present[0] is not None or offered
+             or ("proposals" in set(features) and p_index is not None and p_iou >= PROPOSAL_ACCEPT_IOU))
     looking = 0.0 if search is None else search_seconds(search[0], search[1], shown, prof)
     box, box_cls, assist = None, None, "draw"
+    if present[0] is not None:  # an accepted track's box: already here, nothing to do to have it
+        box, box_cls, assist = np.asarray(present[0], dtype=np.float64), present[1] or cls, "track"
+    elif offered:  # highlight the track's box and accept it: boxes on all its frames
+        box, box_cls, assist = np.asarray(track_offer[0], dtype=np.float64), track_offer[1] or last_class, "track"
+        steps.append(Step("accept", "accept_track", box.copy(), clock.tick("accept", ("accept",)),
+                          action="accept_track"))
     while box is None:
         assist = choose_assist(features, has_previous=has_previous,
                                proposal_box=None if p_index is None else proposals[p_index],
@@ -184,6 +201,8 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     looking += check_seconds("draw" if assist == "draw" else "assist", prof)
     if belief is not None and assist != "draw":  # looking the assist's box over settles what it can
         seen = reconcile(belief, box)
+    if present[0] is not None and budget > 0 and (bev_iou(box, seen) < target or (cls is not None and box_cls != cls)):
+        steps.append(Step("key", "select", box.copy(), clock.tick("key", ("select",)), action="select"))
     if cls is not None and box_cls != cls and len(steps) < budget:
         steps.append(Step("class", "class", box.copy(), clock.tick("class", ("class",)),
                           action="class", class_name=cls))
@@ -191,7 +210,7 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     if assist != "draw" or bev_iou(box, seen) < target:
         steps += correct_steps(box, seen, target=target, profile=prof, rng=rng,
                                budget=budget - len(steps), clock=clock)
-    if steps[-1].box is not None:
+    if steps and steps[-1].box is not None:
         box = steps[-1].box.copy()
     iou = bev_iou(box, seen)
     return ObjectTrace(steps, box, assist, bool(iou >= target), box_cls, float(iou), failed, looking)

@@ -37,15 +37,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from sane.autolabel import autolabel_scene
 from sane.configurations import CONFIGURATIONS, best_tracker, features_of
+from sane.effort.autotracks import ShownTracks
 from sane.effort.correct import DEFAULT_BUDGET, DEFAULT_TARGET
-from sane.effort.costs import Clock
-from sane.effort.frames import FrameAssists, _ConfigState, _has_points, _record, _shown
+from sane.effort.costs import LOOK, Clock
+from sane.effort.frames import SHOWN_MIN_POINTS, FrameAssists, _ConfigState, _has_points, _record, _shown
 from sane.effort.keyframes import MIN_TRACK_FRAMES, _scene_with_keyframes, interpolation_method
 from sane.effort.policy import annotate_object
 from sane.effort.profiles import get_profile
 from sane.errors import InputError
+from sane.iou import bev_iou_matrix
+from sane.metrics import evaluable
 from sane.tracking import Observation, TrackingParams, track_next_frame
+
+FALSE_TRACK_IOU = 0.1  # a track's box overlapping no reference box this much is on no object
 
 
 def _carry(state: _ConfigState, prev: FrameAssists, cur: FrameAssists, params) -> dict:
@@ -63,15 +69,35 @@ def _carry(state: _ConfigState, prev: FrameAssists, cur: FrameAssists, params) -
     return dict(zip(tracks, out))
 
 
-def _annotate_frame(state, scene, prev, cur, params, rng_key, target, budget, profile) -> list[dict]:
+def _track_assists(state, k: int, obj, previous):
+    """(track_fn, track_offer, key) of the ``auto`` tool for ``obj`` on frame ``k``: the accepted
+    track's box already here, else (for an object new on this frame) the undecided track on it."""
+    tracks = state.shown
+    if tracks is None:
+        return None, None, None
+    if previous is not None:
+        key = tracks.accepted_for(obj.track)
+        here = tracks.box(key, k) if key is not None else None
+        return ((lambda: (here[0], None)), None, key) if here is not None else (None, None, None)
+    key, iou = tracks.offer(k, obj.belief.box)
+    if key is None:
+        return None, None, None
+    box, cls = tracks.box(key, k)
+    return None, (box, cls, iou), key
+
+
+def _annotate_frame(state, scene, prev, cur, params, rng_key, target, budget, profile, k: int = 0) -> list[dict]:
     carried = _carry(state, prev, cur, params) if prev is not None else {}
     if prev is not None:
         state.frame_changes += 1
     gap = int(cur.frame.index - prev.frame.index) if prev is not None else 0
     here = list(carried.values())  # the frame change put every carried box on the frame
+    if state.shown is not None:  # and every accepted track has its box here already
+        here += [state.shown.box(key, k)[0] for key in state.shown.owner if state.shown.box(key, k) is not None]
     final, age, records = {}, {}, []
     for i, obj in enumerate(cur.objects):
         previous = state.final.get(obj.track) if obj.track >= 0 else None
+        track_fn, track_offer, key = _track_assists(state, k, obj, previous)
         props, prop_cls = _shown(cur, here) if "proposals" in state.features else (None, None)
         trace = annotate_object(
             state.features, obj.belief, cls=obj.cls, previous_box=previous, proposals=props,
@@ -81,20 +107,55 @@ def _annotate_frame(state, scene, prev, cur, params, rng_key, target, budget, pr
             carry_fn=(lambda t=obj.track: carried.get(t)) if previous is not None else None,
             profile=profile, rng=np.random.default_rng([*rng_key, obj.m]), target=target, budget=budget,
             last_class=state.last_class, clock=state.clock, search=(len(cur.objects), len(cur.objects) - i),
+            track_fn=track_fn, track_offer=track_offer,
         )
-        if trace.assist != "carry" or any(s.op == "class" for s in trace.steps):
+        if trace.assist not in ("carry", "track") or any(s.op in ("class", "accept_track") for s in trace.steps):
             state.last_class = trace.class_name or state.last_class  # creating or classing sets it
         n_before = state.age.get(obj.track, 0) if previous is not None else 0
         records.append(_record(state, scene, cur, obj, trace, gap if previous is not None else 0, n_before))
-        if trace.assist != "carry":
+        if trace.assist == "track":
+            if track_offer is not None:
+                state.shown.accept(key, obj.track)
+                here.append(trace.box)
+            state.shown.edited(key, k, trace.box)  # an edit makes this a keyframe: the later frames re-fit
+        elif trace.assist != "carry":
             here.append(trace.box)
         if obj.track >= 0:
             final[obj.track] = trace.box
             age[obj.track] = n_before + 1
     _share_the_carry_key(records)
+    if state.shown is not None:
+        _reject_false_tracks(state, cur, k, records, profile)
     state.history = {t: h for t, h in state.history.items() if t in final}
     state.final, state.age = final, age
     return records
+
+
+def _reject_false_tracks(state, cur, k: int, records: list[dict], profile) -> None:
+    """The undecided tracks on frame ``k`` on no object at all (false detections): the person looks
+    at each and rejects it (a click on it, the reject key: the cost of an accept), on all its frames
+    at once. The cost is shared by the frame's objects (kept for the next frame's when it has none)."""
+    tracks = state.shown
+    labels = np.asarray(cur.frame.labels.boxes, dtype=np.float64).reshape(-1, 7)
+    seconds = actions = 0.0
+    for key in tracks.undecided_on(k):
+        box = tracks.box(key, k)[0]
+        if not evaluable(cur.frame, box[None], np.array([SHOWN_MIN_POINTS]), 0)[0]:
+            continue  # where the reference labels nothing (outside KITTI's camera view): not judged
+        if len(labels) and bev_iou_matrix(box[None], labels)[0].max() >= FALSE_TRACK_IOU:
+            continue  # on an object the protocol does not score here: left for when it does
+        tracks.reject(key)
+        seconds += LOOK * get_profile(profile).time_factor + state.clock.tick("accept", ("reject",))
+        actions += 1.0
+    state.owed_seconds += seconds
+    state.owed_actions += actions
+    if records and state.owed_actions:
+        share_s, share_a = state.owed_seconds / len(records), state.owed_actions / len(records)
+        for r in records:
+            r["seconds"] += share_s
+            r["actions"] += share_a
+            r["tool_actions"] += share_a
+        state.owed_seconds = state.owed_actions = 0.0
 
 
 def _share_the_carry_key(records: list[dict]) -> None:
@@ -106,6 +167,18 @@ def _share_the_carry_key(records: list[dict]) -> None:
     for r in records:
         n = r["kinds"].get("carry", 0)
         r["tool_actions"] = r["actions"] - n + (1.0 / len(carried) if n else 0.0)
+
+
+def scene_track_proposals(scene):
+    """The scene's whole-track pre-labels (``sane.autolabel``) over its frames with points, as the
+    platform's precompute makes them for the ``auto`` tool."""
+    frames = [f for f in scene.frames if _has_points(f)]
+    times = [f.timestamp for f in frames]
+    labels = autolabel_scene([f.points for f in frames], [f.pose for f in frames],
+                             times if all(t is not None for t in times) else None)
+    for f in frames:
+        f.drop_points()
+    return labels
 
 
 def effort_records(scenes, configurations=None, *, profile="skilled", seed: int = 0,
@@ -144,11 +217,16 @@ def effort_records(scenes, configurations=None, *, profile="skilled", seed: int 
         else:
             assists = (FrameAssists(frame, (seed, 0, si, k), prof, min_points, want_proposals, image_click)
                        for k, frame in enumerate(f for f in scene.frames if _has_points(f)))
+        if any("tracks" in s.features for s in states):
+            labels = scene_track_proposals(scene)
+            for state in states:
+                state.shown = ShownTracks(labels) if "tracks" in state.features else None
         prev, seen = None, []
         for k, cur in enumerate(assists):
             for state in states:
                 if state.name not in keyed:
-                    records += _annotate_frame(state, scene, prev, cur, params, (seed, 1, si, k), target, budget, prof)
+                    records += _annotate_frame(state, scene, prev, cur, params, (seed, 1, si, k), target, budget, prof,
+                                               k)
             if prev is not None:
                 prev.release()
             prev = cur

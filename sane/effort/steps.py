@@ -10,6 +10,9 @@ driver what to send:
   creates it with source "one_click"); ``box`` is None when the click found no object;
 - ``accept``: accept the proposal ``proposal_index`` (its box is ``box``);
 - ``carry``: keep the box the tracker carried to this frame (nothing to send but a select);
+- ``accept_track``: accept the whole-track pre-label on the object (the ``auto`` tool): its boxes on
+  all its frames, ``box`` the one on this frame;
+- ``select``: select a box already on the frame (an accepted track's) before editing it (Tab);
 - ``class``: set the current box's class to ``class_name``;
 - ``interpolate``: K on the keyframe box ``box``: the tool fills the frames between it and the
   track's previous keyframe (offline driver only, ``sane.effort.run``);
@@ -22,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-OPS = ("create", "update", "oneclick", "accept", "carry", "class", "interpolate", "confirm")
+OPS = ("create", "update", "oneclick", "accept", "accept_track", "select", "carry", "class", "interpolate", "confirm")
 
 
 @dataclass
@@ -52,7 +55,7 @@ class ObjectTrace:
 
     steps: list[Step]
     box: np.ndarray | None
-    assist: str  # carry | proposal | oneclick | draw (| interpolate, set by sane.effort.run): the kept box's source
+    assist: str  # carry | track | proposal | oneclick | draw (| interpolate, set by sane.effort.run): the start
     reached: bool  # BEV IoU with the seen box reached the target
     class_name: str | None = None  # the class the box ends with
     iou_seen: float = 0.0  # BEV IoU of the final box with what the annotator saw

@@ -6,7 +6,6 @@ import numpy as np
 from django.core.files.base import ContentFile
 from django.core.files.storage import default_storage
 
-from sane.errors import InputError
 from sane.payload import encode_payload
 
 
@@ -15,12 +14,8 @@ def points_to_bytes(points: np.ndarray) -> bytes:
 
 
 def load_frame_points(frame) -> np.ndarray:
-    """The frame's stored cloud as float32 (N, 4)."""
-    with default_storage.open(frame.point_file.name, "rb") as fh:
-        raw = fh.read()
-    if len(raw) % 16:
-        raise InputError("stored point file is corrupt (size not a multiple of 16 bytes)", frame.point_file.name)
-    return np.frombuffer(raw, dtype="<f4").reshape(-1, 4).copy()
+    """The frame's stored cloud as float32 (N, 4) (``Frame.load_points``)."""
+    return frame.load_points()
 
 
 def context_folder(scene_id: int) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from django.core.exceptions import ValidationError
+from django.core.files.storage import default_storage
 from django.db import models
 
 from sane.errors import InputError
@@ -168,6 +169,14 @@ class Frame(models.Model):
 
     def pose_array(self) -> np.ndarray | None:
         return None if self.pose is None else np.asarray(self.pose, dtype=np.float64).reshape(4, 4)
+
+    def load_points(self) -> np.ndarray:
+        """The frame's stored cloud as float32 (N, 4)."""
+        with default_storage.open(self.point_file.name, "rb") as fh:
+            raw = fh.read()
+        if len(raw) % 16:
+            raise InputError("stored point file is corrupt (size not a multiple of 16 bytes)", self.point_file.name)
+        return np.frombuffer(raw, dtype="<f4").reshape(-1, 4).copy()
 
 
 class PrecomputeRun(models.Model):

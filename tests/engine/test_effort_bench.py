@@ -51,8 +51,10 @@ def test_json_keys(result):
         assert KEYS <= set(conf)
         assert conf["objects"] == result["objects"]
         assert conf["reached"] >= 0.9  # the edits get nearly every object to the target
-        # every object costs at least its assist (a carry counts its share of the frame key in actions_per_object)
-        assert conf["policy_actions_per_object"] >= 1.0
+    for name, conf in result["configurations"].items():
+        # every object costs at least its assist (a carry counts its share of the frame key in actions_per_object),
+        # but for auto: a box an accepted track put on the frame costs nothing when it is right
+        assert conf["policy_actions_per_object"] >= (0.0 if name == "auto" else 1.0)
         assert "Car" in conf["per_class"] and KEYS - {"per_class"} <= set(conf["per_class"]["Car"])
     base, full = result["configurations"]["baseline"], result["configurations"]["full"]
     # the paper's seconds beside the model's, scaled by the one time scale
@@ -75,6 +77,17 @@ def test_each_configuration_uses_only_its_assists(result):
     assert conf["full"]["assists"]["proposal"] > 0
     assert conf["baseline"]["assists"]["carry"] > 0  # later frames of a track are carried (by copy)
     assert "accept" not in conf["baseline"]["actions_by_kind"]
+    assert conf["auto"]["assists"]["track"] > 0 and "track" not in conf["full"]["assists"]
+
+
+def test_whole_tracks_save_work_over_full(result):
+    """The auto tool: one accept per track instead of a touch per frame."""
+    conf = result["configurations"]
+    assert conf["auto"]["actions_per_object"] < conf["full"]["actions_per_object"]
+    assert conf["auto"]["seconds_per_object"] < conf["full"]["seconds_per_object"]
+    assert result["speedup_actions_auto"] == pytest.approx(
+        conf["baseline"]["actions_per_object"] / conf["auto"]["actions_per_object"], rel=1e-2)
+    assert {"auto_4x_fewer_actions", "auto_4x_fewer_seconds", "auto_iou_at_least_baseline"} <= set(result["goals"])
 
 
 def test_tracking_assists_save_work_on_a_moving_street(result):

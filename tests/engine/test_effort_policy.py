@@ -38,8 +38,8 @@ def rng(seed=0):
 # --- configurations ---------------------------------------------------------------------------
 
 def test_configurations_and_trackers():
-    assert FEATURES == ("draw", "oneclick", "motion", "guided", "proposals")
-    assert features_of("full") == FEATURES
+    assert FEATURES == ("draw", "oneclick", "motion", "guided", "proposals", "tracks")
+    assert features_of("auto") == FEATURES and features_of("full") == FEATURES[:-1]
     assert features_of("baseline") == ("draw",)
     assert trackers_of(features_of("baseline")) == ("copy",)
     assert trackers_of(features_of("oneclick")) == ("copy",)

@@ -37,12 +37,12 @@ PROFILE = "skilled"
 SEED = 2
 
 
-def published_project(name: str = PROJECT, frames: int = FRAMES) -> Project:
+def published_project(name: str = PROJECT, frames: int = FRAMES, configurations=CONFIGURATIONS) -> Project:
     """A synthetic scene in ``name``, an experiment (baseline, full; one assignment each), one task over
     all frames, its proposals precomputed (the jobs run eagerly) and published on the built-in backend."""
     import_test_scenes(SYNTHETIC, name, frames=frames)
     project = Project.objects.get(name=name)
-    Experiment.objects.create(project=project, configurations=list(CONFIGURATIONS), assignments_per_configuration=1)
+    Experiment.objects.create(project=project, configurations=list(configurations), assignments_per_configuration=1)
     scene = project.scenes.get()
     create_tasks_for_scene(scene, size=frames)
     start_precompute(scene)

@@ -130,8 +130,9 @@ def test_task_creation_wants_configurations_times_assignments():
                                  frame_count=10)
     Experiment.objects.create(project=project, configurations=list(CONFIGURATIONS), assignments_per_configuration=2)
     made = create_tasks_for_scene(scene)
-    assert len(made) == 2 and {t.assignments_wanted for t in made} == {10}
-    assert assignments_wanted(made[0]) == 10
+    wanted = 2 * len(CONFIGURATIONS)  # every configuration, two assignments each
+    assert len(made) == 2 and {t.assignments_wanted for t in made} == {wanted}
+    assert assignments_wanted(made[0]) == wanted
     Experiment.objects.filter(project=project).update(active=False)
     assert apply_to_tasks(project) == 2  # draft tasks follow the experiment's change
     assert set(AnnotationTask.objects.values_list("assignments_wanted", flat=True)) == {3}

@@ -192,3 +192,22 @@ def test_a_refused_start_is_skipped_not_fatal(media_dir, live_server):  # noqa: 
     assert summary.workers[0].skipped and "another browser" in summary.workers[0].skipped[0][1]
     assert [s.configuration for s in summary.workers[1].sessions] == ["baseline"]
     assert Assignment.objects.get().status == "submitted"  # the task waits for its second assignment
+
+
+def test_the_auto_tool_takes_whole_tracks_with_one_action_each(media_dir, live_server):  # noqa: F811
+    """Table 2's auto row from simulated workers on a real server: the worker accepts whole tracks (one
+    action for all their frames, boxes of source "track") and needs fewer actions per object than baseline."""
+    from tasks.reports import build_report
+
+    project = published_project(name="auto-crowd", frames=3, configurations=["baseline", "auto"])
+    summary = simulate("auto-crowd", 2, profile=PROFILE, seed=SEED, server=live_server.url)
+    auto = next(s for s in summary.sessions if s.configuration == "auto")
+    assert auto.actions["accept_track"] >= 1 and "track" in {r["assist"] for r in auto.records}
+    a = Assignment.objects.get(pk=auto.assignment)
+    tracked = a.boxes.filter(source="track", deleted=False)
+    assert tracked.exists() and len(set(tracked.values_list("frame__index", flat=True))) > 1
+    rows = {r["configuration"]: r for r in json.loads(json.dumps(build_report(project), default=str))["table2"]}
+    assert set(rows) == {"baseline", "auto"}
+    assert rows["auto"]["actions_per_object"] < rows["baseline"]["actions_per_object"]
+    assert rows["auto"]["speedup_actions"] > 1.0
+

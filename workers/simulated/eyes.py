@@ -63,6 +63,11 @@ class Eyes:
         """The hand's noise for object m of the frame (the policy's ``rng``)."""
         return np.random.default_rng(self.key(frame_index, m, 1))
 
+    def reference_boxes(self, frame_index: int) -> np.ndarray:
+        """(M, 7) every reference box of the frame, scored or not (what the worker knows is there)."""
+        rows = ReferenceBox.objects.filter(frame__scene_id=self.scene_id, frame__index=frame_index).order_by("id")
+        return np.array([r.as_array() for r in rows], dtype=np.float64).reshape(-1, 7)
+
     def objects(self, frame_index: int, points: np.ndarray) -> list[SeenObject]:
         """The frame's scored objects as the worker sees them, nearest first (as ``sane.effort.run``)."""
         rows = list(ReferenceBox.objects.filter(frame__scene_id=self.scene_id, frame__index=frame_index)

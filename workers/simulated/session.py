@@ -34,9 +34,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sane.configurations import best_tracker
-from sane.effort.costs import Clock, seconds
+from sane.effort.autotracks import ShownTracks, tracks_from_answer
+from sane.effort.costs import LOOK, Clock, seconds
 from sane.effort.policy import DEFAULT_BUDGET, DEFAULT_TARGET, annotate_object
 from sane.effort.profiles import get_profile
+from sane.effort.run import FALSE_TRACK_IOU
+from sane.iou import bev_iou_matrix
 from sane.payload import decode_payload
 from workers.simulated.browser import NotStarted, Started, ToolApi
 from workers.simulated.eyes import MIN_POINTS, Eyes, SeenObject
@@ -112,6 +115,7 @@ class Session:
         self.tool = Tool(self.api, info, self.clock)
         self.eyes = Eyes(self.started.assignment, self.seed, self.profile, self.min_points)
         self.policy_clock = Clock(self.profile)
+        self.load_tracks()
         result = SessionResult(info["id"], info.get("configuration", ""))
         start = self.clock.t
         final: dict[int, tuple[int, str]] = {}  # reference track -> (platform track id, uid) on the previous frame
@@ -168,6 +172,69 @@ class Session:
         proposals = self.api.get(f"frames/{f['index']}/proposals/") if "proposals" in self.features else []
         return _Frame(f, carried, proposals)
 
+    # --- the auto tool's whole tracks (static/annotate/track_proposals.js) ----------------------
+
+    def load_tracks(self) -> None:
+        """The task's track proposals, as the tool loads them once (``GET track-proposals/``)."""
+        self.tracks = None
+        self.track_uids: dict[int, dict[int, str]] = {}  # accepted track key -> frame -> uid
+        if "tracks" in self.features:
+            self.tracks = ShownTracks(tracks_from_answer(self.api.get("track-proposals/")), min_confidence=0.0)
+
+    def track_assists(self, index: int, obj: SeenObject, before):
+        """(track_fn, track_offer, key) as ``sane.effort.run`` gives them: the accepted track's box
+        already on this frame, else for an object new here the undecided track on it."""
+        if self.tracks is None:
+            return None, None, None
+        if before is not None:
+            key = self.tracks.accepted_for(before[0])  # the platform track id the accepted track got
+            if key is None or index not in self.track_uids[key]:
+                return None, None, None
+            b = self.tool.boxes[self.track_uids[key][index]]
+            return (lambda: (b.box.copy(), b.class_name)), None, key
+        key, iou = self.tracks.offer(index, obj.belief.box)
+        if key is None:
+            return None, None, None
+        box, cls = self.tracks.box(key, index)
+        return None, (box, cls, iou), key
+
+    def accept_track(self, key: int, index: int) -> str:
+        """track_proposals.js ``accept``: the track's boxes on all its frames, one track id, one action."""
+        tool, tr = self.tool, self.tracks.tracks[key]
+        cls = tr.class_name if tr.class_name in tool.ontology else tool.last_class
+        track_id = tool.next_track_id()
+        uids = {int(k): tool.create(int(k), track_id, cls, "track", box) for k, box in zip(tr.frames, tr.boxes)}
+        self.track_uids[key] = uids
+        self.tracks.accept(key, track_id)
+        tool.last_class = cls
+        tool.action("accept_track", index, uids[index], track_key=int(key), frames=len(uids))
+        return uids[index]
+
+    def refit_track(self, key: int, index: int) -> None:
+        """An edit of an accepted track's box on frame ``index`` re-fits its later frames (one write each,
+        part of the edit's action: ``sane.effort.autotracks.refit_after_edit``)."""
+        uids = self.track_uids[key]
+        frames = sorted(uids)
+        boxes = np.array([self.tool.boxes[uids[k]].box for k in frames])
+        j = frames.index(index)
+        self.tracks.boxes[key] = boxes.copy()
+        self.tracks.edited(key, index, self.tool.boxes[uids[index]].box)
+        refit = self.tracks.boxes[key]
+        for k, box in zip(frames[j + 1:], refit[j + 1:]):
+            self.tool.update(uids[k], box=box)
+
+    def reject_false_tracks(self, index: int) -> None:
+        """Undecided tracks on this frame on no reference box at all: rejected, one action each (as
+        ``sane.effort.run``; the session judges every box the references cover)."""
+        refs = self.eyes.reference_boxes(index)
+        for key in self.tracks.undecided_on(index):
+            box = self.tracks.box(key, index)[0]
+            if len(refs) and bev_iou_matrix(box[None], refs)[0].max() >= FALSE_TRACK_IOU:
+                continue
+            self.tracks.reject(key)
+            self.clock.advance(LOOK * self.profile.time_factor + self.policy_clock.tick("accept", ("reject",)))
+            self.tool.action("reject_track", index, None, track_key=int(key))
+
     def annotate_frame(self, frame: _Frame, final: dict, result: SessionResult) -> dict:
         now: dict[int, tuple[int, str]] = {}
         objects = self.eyes.objects(frame.index, self.points)
@@ -177,6 +244,9 @@ class Session:
             result.records.append(record)
             if obj.track >= 0 and track_uid is not None:
                 now[obj.track] = track_uid
+            self.tool.flush()
+        if self.tracks is not None:
+            self.reject_false_tracks(frame.index)
             self.tool.flush()
         return now
 
@@ -202,6 +272,7 @@ class Session:
             b = tool.boxes[carried_uid]
             return b.box.copy(), b.class_name
 
+        track_fn, track_offer, key = self.track_assists(index, obj, before)
         last_class = tool.last_class
         trace = annotate_object(
             self.features, obj.belief, cls=obj.cls, previous_box=previous_box,
@@ -210,10 +281,13 @@ class Session:
             oneclick_fn=oneclick_fn if "oneclick" in self.features else None,
             carry_fn=carry_fn if previous_box is not None else None, profile=self.profile,
             rng=self.eyes.rng(index, obj.m), target=self.target, budget=self.budget, last_class=last_class,
-            clock=self.policy_clock, search=search)
+            clock=self.policy_clock, search=search, track_fn=track_fn, track_offer=track_offer)
         self.clock.advance(trace.looking)  # finding the object and looking its box over: no request
         sent_before = sum(tool.actions.values())
-        uid = self.replay(frame, trace, carried_uid, shown, answers)
+        present = self.track_uids[key].get(index) if track_fn is not None else None
+        uid = self.replay(frame, trace, carried_uid if present is None else present, shown, answers, key)
+        if trace.assist == "track" and key in self.track_uids:
+            self.refit_track(key, index)
         if uid is not None:
             frame.used.add(uid)
         kinds = Counter(s.kind for s in trace.steps)
@@ -225,14 +299,18 @@ class Session:
         track_uid = (tool.boxes[uid].track_id, uid) if uid is not None else None
         return record, track_uid
 
-    def replay(self, frame: _Frame, trace, carried_uid, shown, answers) -> str | None:
-        """Send what the browser sends for each Step; returns the object's box uid."""
-        tool, index, uid = self.tool, frame.index, None
+    def replay(self, frame: _Frame, trace, carried_uid, shown, answers, track_key=None) -> str | None:
+        """Send what the browser sends for each Step; returns the object's box uid. ``carried_uid``: the
+        box already on the frame for it (carried, or an accepted track's)."""
+        tool, index = self.tool, frame.index
+        uid = carried_uid if trace.assist == "track" else None  # an accepted track's box: there already
         for step in trace.steps:
             self.clock.advance(step.seconds)
             box = step.box
-            if step.op == "carry":
+            if step.op in ("carry", "select"):
                 uid = carried_uid  # Tab selects the carried box: nothing is sent
+            elif step.op == "accept_track":
+                uid = self.accept_track(track_key, index)
             elif step.op == "create":
                 uid = tool.create(index, tool.next_track_id(), tool.last_class, "manual", box)
                 tool.action("draw", index, uid)
