@@ -28,6 +28,10 @@ export const ACTIONS = {
   nextProposal: (app, step) => app.proposals.cycle(step),
   acceptProposal: (app) => app.proposals.accept(),
   acceptAllProposals: (app) => app.proposals.acceptAll(),
+  // Tracks
+  nextTrack: (app) => app.trackProposals.next(),
+  acceptTrack: (app) => app.trackProposals.accept(),
+  rejectTrack: (app) => app.trackProposals.reject(),
   // Select
   selectNext: (app, step) => {
     const list = app.frameBoxes();
@@ -37,12 +41,13 @@ export const ACTIONS = {
   },
   escape: (app) => {
     if (app.mode !== "select") app.setMode("select");
+    else if (app.trackProposals.current()) app.trackProposals.clearHighlight();
     else if (app.proposals.highlighted) app.proposals.clearHighlight();
     else if (app.joinTrack) { app.joinTrack = null; app.refresh(); toast("A one-click makes a new track again."); }
     else app.select(null);
   },
   focus: (app) => {
-    const target = app.selected() || app.proposals.current();
+    const target = app.selected() || app.proposals.current() || app.trackProposals.visible().find((t) => t.key === app.trackProposals.highlighted);
     if (target) app.viewer.focus(target.box); else toast("Select a box first (click it, or Tab), or highlight a proposal (J).");
   },
   // Edit
@@ -108,7 +113,8 @@ const missing = [...tabled].filter((a) => !(a in ACTIONS)), unkeyed = Object.key
 if (missing.length || unkeyed.length) throw new Error(`hotkeys.js and actions.js disagree: no handler for [${missing}], no keys for [${unkeyed}]`);
 
 const FEATURE_TEXT = { oneclick: "One-click (and re-fit, height)", proposals: "Proposals", motion: "Interpolation (the motion model)",
-                       guided: "The track's size from its best-seen frames (guided tracking)" };
+                       guided: "The track's size from its best-seen frames (guided tracking)",
+                       tracks: "Track proposals (whole tracks pre-labelled)" };
 
 export function runAction(app, action, arg) {
   const handler = ACTIONS[action];
@@ -124,6 +130,7 @@ const BUTTONS = {
   "btn-help": "help", "btn-submit": "submit", "btn-refit": "refit", "btn-height": "height", "btn-lock": "lock",
   "btn-delete": "delete", "btn-accept-all": "acceptAllProposals", "btn-next-proposal": "nextProposal", "btn-carry-start": "carryToStart", "btn-carry-end": "carryToEnd",
   "btn-size-track": "sizeToTrack", "btn-best-size": "bestSize", "btn-interpolate": "interpolate", "btn-confirm": "confirmInterpolated",
+  "btn-next-track": "nextTrack", "btn-accept-track": "acceptTrack", "btn-reject-track": "rejectTrack",
 };
 
 export function bindToolbar(app) {

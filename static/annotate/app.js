@@ -4,6 +4,7 @@
 //   tracks.js     whole-track edits: keyframe interpolation, one size per track
 //   tools.js      one-click, drawing, re-fit and height estimation (the engine on the server)
 //   proposals.js  the grey proposal boxes and accepting them
+//   track_proposals.js  whole tracks pre-labelled (the auto tool): accept / reject one, re-fit around an edit
 //   actions.js    what each action of the hotkey table (hotkeys.js) does, and the keys
 //   sidebar.js    the object list and the selected box's panel
 //   settings.js   the settings panel, kept per worker on the server
@@ -36,6 +37,7 @@ import { BoxStore, History, newUid, sameState, stateOf } from "./store.js";
 import { SubmitFlow } from "./submit.js";
 import { SyncQueue } from "./sync.js";
 import { BoxTools } from "./tools.js";
+import { TrackProposals } from "./track_proposals.js";
 import { TrackTools } from "./tracks.js";
 import { $, bindOverlays, openHelp, toast } from "./ui.js";
 import { Viewer } from "./viewer.js";
@@ -68,6 +70,7 @@ export class App {
     this.tools = new BoxTools(this);
     this.tracks = new TrackTools(this);
     this.proposals = new Proposals(this);
+    this.trackProposals = new TrackProposals(this);
     this.keys = new Keys(this);
     this.sidebar = new Sidebar(this);
     this.settingsPanel = new SettingsPanel(this);
@@ -119,6 +122,7 @@ export class App {
     await this.viewer.nextRender();
     this.metrics.first_render_ms = performance.now();
     this.camera.start(); // the camera image loads after the first render, never before
+    this.trackProposals.load(); // so do the track proposals (the auto tool)
     this.frames.prefetchAround(first);
     if (!localStorage.getItem("sane:help-seen")) { openHelp(this.features); localStorage.setItem("sane:help-seen", "1"); }
     this.resolveReady(this.metrics);
@@ -203,10 +207,11 @@ export class App {
     }
   }
 
-  // Several new or changed boxes as one undo step ([{uid, before, after}] with before null for a new box).
-  writeAll(label, changes) {
+  // Several new or changed boxes as one undo step ([{uid, before, after}] with before null for a new box);
+  // marks: the track proposals' decisions the step makes ([{key, before, after}], track_proposals.js).
+  writeAll(label, changes, marks = null) {
     for (const c of changes) this.write(c.uid, c.after);
-    if (changes.length) this.history.push(label, changes);
+    if (changes.length || (marks && marks.length)) this.history.push(label, changes, null, 900, marks);
   }
 
   create(state, label) {
@@ -233,8 +238,10 @@ export class App {
     if (after.box) after.box = after.box.slice();
     after.box[6] = wrapYaw(after.box[6]);
     if (sameState(before, after)) return false;
+    const around = this.trackProposals.refit(cur, after); // a box of an accepted track: the frames around it follow
     this.write(uid, after);
-    this.history.push(label, [{ uid, before, after }], mergeKey);
+    for (const c of around) this.write(c.uid, c.after);
+    this.history.push(label, [{ uid, before, after }, ...around], mergeKey);
     this.refresh();
     return true; // changed (the caller records the user's action)
   }
@@ -267,6 +274,7 @@ export class App {
     this.viewer.highlight(inside);
     this.sidebar.render(boxes, sel, inside.length);
     this.proposals.render();
+    this.trackProposals.render();
     this.camera.render(boxes, sel);
     this.showHints(!!sel);
     $("btn-undo").disabled = this.readOnly || !this.history.canUndo();
@@ -285,7 +293,9 @@ export class App {
 
   showHints(hasSelection) {
     const proposals = { shown: this.proposals.visible().length, highlighted: !!this.proposals.current() };
-    const text = hintLine(this.mode, hasSelection, this.features, this.joinLabel(), proposals, this.readOnly);
+    const tracks = { open: this.trackProposals.loaded ? this.trackProposals.undecided().length : 0,
+                     highlighted: !!this.trackProposals.current() };
+    const text = hintLine(this.mode, hasSelection, this.features, this.joinLabel(), proposals, this.readOnly, tracks);
     $("hint-line").textContent = text;
     $("hint-line").title = text;
   }
@@ -299,7 +309,8 @@ export class App {
     const e = this.history.popUndo();
     if (!e) { toast("Nothing to undo."); return; }
     for (const c of [...e.changes].reverse()) this.write(c.uid, c.before || { ...c.after, deleted: true });
-    this.action("key", e.changes.length === 1 ? e.changes[0].uid : null, { op: "undo", boxes: e.changes.length });
+    this.trackProposals.applyMarks(e.marks, "before");
+    if (e.changes.length) this.action("key", e.changes.length === 1 ? e.changes[0].uid : null, { op: "undo", boxes: e.changes.length });
     this.afterHistory(e, "Undone");
   }
 
@@ -308,7 +319,8 @@ export class App {
     const e = this.history.popRedo();
     if (!e) { toast("Nothing to redo."); return; }
     for (const c of e.changes) this.write(c.uid, c.after);
-    this.action("key", e.changes.length === 1 ? e.changes[0].uid : null, { op: "redo", boxes: e.changes.length });
+    this.trackProposals.applyMarks(e.marks, "after");
+    if (e.changes.length) this.action("key", e.changes.length === 1 ? e.changes[0].uid : null, { op: "redo", boxes: e.changes.length });
     this.afterHistory(e, "Redone");
   }
 

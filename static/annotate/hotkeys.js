@@ -10,6 +10,9 @@ export const HOTKEYS = [
   { group: "Create", keys: ["J", "Shift+J"], action: "nextProposal", feature: "proposals", text: "Highlight the next / previous proposal (grey box, nearest first; Z zooms onto it)" },
   { group: "Create", keys: ["Enter"], action: "acceptProposal", feature: "proposals", text: "Accept the highlighted proposal" },
   { group: "Create", keys: ["Shift+P"], action: "acceptAllProposals", feature: "proposals", text: "Accept all proposals shown (those that overlap no box)" },
+  { group: "Tracks", keys: ["Shift+N"], action: "nextTrack", feature: "tracks", text: "Go to the next track proposal to check (doubtful first): to a frame where it is, highlighted" },
+  { group: "Tracks", keys: ["Shift+Enter"], action: "acceptTrack", feature: "tracks", text: "Accept the highlighted track: its boxes on all its frames (one undo step); edit one and the frames around it follow" },
+  { group: "Tracks", keys: ["Shift+X"], action: "rejectTrack", feature: "tracks", text: "Reject the highlighted track: hidden on all its frames (Ctrl+Z brings it back)" },
   { group: "Select", keys: ["Tab", "Shift+Tab"], action: "selectNext", text: "Select the next / previous box" },
   { group: "Select", keys: ["Esc"], action: "escape", text: "Deselect, leave a mode, close a panel" },
   { group: "Select", keys: ["Z"], action: "focus", text: "Zoom the views onto the selected box" },
@@ -72,7 +75,7 @@ export function actionFor(ev) {
   if (ev.altKey) return null;
   if (k === "?") return ["help"];
   if (k === "Escape") return ["escape"];
-  if (k === "Enter") return ["acceptProposal"];
+  if (k === "Enter") return [ev.shiftKey ? "acceptTrack" : "acceptProposal"];
   if (k === "Tab") return ["selectNext", ev.shiftKey ? -1 : 1];
   if (k === "ArrowRight") return [ev.shiftKey ? "carryToEnd" : "nextFrame"];
   if (k === "ArrowLeft") return [ev.shiftKey ? "carryToStart" : "prevFrame"];
@@ -97,6 +100,8 @@ export function actionFor(ev) {
   if (lower === "k") return [shift ? "confirmInterpolated" : "interpolate"];
   if (lower === "i") return [shift ? "cameraPanel" : "editTrack"];
   if (lower === "y") return ["cameraPoints"];
+  if (shift && lower === "n") return ["nextTrack"];
+  if (shift && lower === "x") return ["rejectTrack"];
   const simple = { c: "modeOneClick", b: "modeDraw", v: "modeSelect", z: "focus", g: "refit", h: "height",
                    l: "lock", x: "delete", n: "nextFrame", t: "retrack", m: "colorMode", o: "settings" };
   if (lower in simple) return [simple[lower]];
@@ -106,17 +111,22 @@ export function actionFor(ev) {
 // A short line of the keys that matter right now, always on screen (only enabled actions); it wraps
 // to a second line where the views are narrow, and the help (?) lists every key.
 // join: the track a one-click joins now ("Car #3"), or null. proposals: {shown, highlighted}.
-// readOnly: nothing can change, so only the keys that look.
-export function hintLine(mode, hasSelection, features, join = null, proposals = { shown: 0, highlighted: false }, readOnly = false) {
+// readOnly: nothing can change, so only the keys that look. tracks: {open (track proposals left to
+// check), highlighted}.
+export function hintLine(mode, hasSelection, features, join = null, proposals = { shown: 0, highlighted: false }, readOnly = false,
+                         tracks = { open: 0, highlighted: false }) {
   if (readOnly) return ["Read-only: look, do not change", "click a box to select", "Z zoom", "→/← frame", "? all keys"].join(" · ");
   const oneclick = features.has("oneclick");
   const parts = [];
   if (mode === "oneclick") parts.push(`Click an object's points → box${join ? ` (joins ${join})` : ""}`, "Esc leave");
   else if (mode === "draw") parts.push("Drag a rectangle in the bird's-eye view", "Esc leave");
-  else if (proposals.highlighted) parts.push("Enter accept the proposal", "J / Shift+J next / previous", "Esc clear");
+  else if (tracks.highlighted && features.has("tracks")) {
+    parts.push("Shift+Enter accept the track (all its frames)", "Shift+X reject it", "Shift+N next track", "Esc clear");
+  } else if (proposals.highlighted) parts.push("Enter accept the proposal", "J / Shift+J next / previous", "Esc clear");
   else {
     if (oneclick) parts.push(`C one-click${join ? ` (joins ${join})` : ""}`);
     parts.push("B draw");
+    if (!hasSelection && features.has("tracks") && tracks.open) parts.push(`Shift+N next track to check (${tracks.open})`);
     if (!hasSelection && features.has("proposals") && proposals.shown) parts.push("J proposals (Enter accept, Shift+P all)");
     if (!hasSelection) parts.push("click a box to select");
   }

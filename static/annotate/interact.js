@@ -190,7 +190,7 @@ export class Interactions {
       const g = this.grab("bev", e);
       if (g) { app.select(g.uid); return; }
       const w = v.unproject("bev", e.clientX, e.clientY);
-      if (!app.proposals.highlightAt(w.x, w.y)) app.select(null);
+      if (!app.trackProposals.highlightAt(w.x, w.y) && !app.proposals.highlightAt(w.x, w.y)) app.select(null);
     }
   }
 

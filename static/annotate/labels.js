@@ -23,9 +23,10 @@ export class BoxLabels {
         this.layer.appendChild(el);
         this.els.set(b.uid, el);
       }
-      el.textContent = `${b.class_name} #${b.track_id}${b.locked ? " · locked" : ""}${b.interpolated ? " · interpolated" : ""}`;
+      // a box of the worker: class, track, state; anything else (a track proposal) brings its own label and colour
+      el.textContent = b.label || `${b.class_name} #${b.track_id}${b.locked ? " · locked" : ""}${b.interpolated ? " · interpolated" : ""}`;
       el.classList.toggle("interpolated", !!b.interpolated);
-      el.style.borderColor = cssColor(b.class_name);
+      el.style.borderColor = b.color !== undefined ? `#${b.color.toString(16).padStart(6, "0")}` : cssColor(b.class_name);
       el.classList.toggle("selected", b.uid === selectedUid);
       el.dataset.box = JSON.stringify(b.box);
     }

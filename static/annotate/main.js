@@ -29,6 +29,7 @@ window.saneTool = {
     features: app.features ? [...app.features] : [],
     trackers: app.trackers || [],
     highlightedProposal: app.proposals.highlighted || null,
+    trackProposals: app.trackProposals.debug(),
     unsavedSettings: app.settingsPanel.unsaved,
     joinTrack: app.joinTrack,
     history_top: app.history.done.length ? app.history.done[app.history.done.length - 1].label : "",

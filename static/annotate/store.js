@@ -89,8 +89,9 @@ export class History {
   }
 
   // changes: [{uid, before (state or null when created), after}]; entries with the same mergeKey
-  // made within mergeMs of each other become one (a held key is one undo step).
-  push(label, changes, mergeKey = null, mergeMs = 900) {
+  // made within mergeMs of each other become one (a held key is one undo step). marks: decisions
+  // about track proposals the step makes ([{key, before, after}], each a decision or null), undone with it.
+  push(label, changes, mergeKey = null, mergeMs = 900, marks = null) {
     const now = performance.now();
     const top = this.done[this.done.length - 1];
     if (mergeKey && top && top.mergeKey === mergeKey && now - top.at < mergeMs) {
@@ -100,7 +101,7 @@ export class History {
       }
       top.at = now;
     } else {
-      this.done.push({ label, changes, mergeKey, at: now });
+      this.done.push({ label, changes, mergeKey, at: now, ...(marks && marks.length ? { marks } : {}) });
       if (this.done.length > this.limit) this.done.shift();
     }
     this.undone = [];
@@ -132,7 +133,7 @@ export class History {
 
   save() {
     if (!this.key) return;
-    const keep = (list) => list.slice(-KEPT_STEPS).map((e) => ({ label: e.label, changes: e.changes }));
+    const keep = (list) => list.slice(-KEPT_STEPS).map((e) => ({ label: e.label, changes: e.changes, ...(e.marks ? { marks: e.marks } : {}) }));
     try {
       localStorage.setItem(this.key, JSON.stringify({ v: 1, done: keep(this.done), undone: keep(this.undone) }));
     } catch { /* storage full: the history stays in memory; the save queue matters more */ }
@@ -159,7 +160,7 @@ export class History {
         return 0;
       }
     }
-    const revive = (e) => ({ label: e.label, changes: e.changes, mergeKey: null, at: -Infinity });
+    const revive = (e) => ({ label: e.label, changes: e.changes, mergeKey: null, at: -Infinity, ...(e.marks ? { marks: e.marks } : {}) });
     this.done = saved.done.map(revive);
     this.undone = saved.undone.map(revive);
     return this.done.length + this.undone.length;
@@ -172,10 +173,17 @@ function validState(s) {
     && Number.isInteger(s.frame) && Number.isInteger(s.track_id) && typeof s.class_name === "string";
 }
 
+function validDecision(d) {
+  return d === null || (d && typeof d === "object" && ["accepted", "rejected"].includes(d.decision));
+}
+
 function validEntry(e) {
-  return e && typeof e.label === "string" && Array.isArray(e.changes) && e.changes.length > 0
+  const marks = e && e.marks === undefined ? [] : e && e.marks;
+  return e && typeof e.label === "string" && Array.isArray(e.changes) && Array.isArray(marks)
+    && e.changes.length + marks.length > 0
     && e.changes.every((c) => c && typeof c.uid === "string" && validState(c.after)
-      && (c.before === null || validState(c.before)));
+      && (c.before === null || validState(c.before)))
+    && marks.every((m) => m && Number.isInteger(m.key) && validDecision(m.before) && validDecision(m.after));
 }
 
 // Each box's state once every done step is applied and no undone one: the newest done step's

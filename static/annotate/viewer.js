@@ -27,8 +27,9 @@ export class Viewer {
     this.scene = new THREE.Scene();
     this.boxGroup = new THREE.Group();
     this.proposalGroup = new THREE.Group();
+    this.trackGroup = new THREE.Group(); // track proposals (the auto tool)
     this.helperGroup = new THREE.Group();
-    this.scene.add(this.boxGroup, this.proposalGroup, this.helperGroup);
+    this.scene.add(this.boxGroup, this.proposalGroup, this.trackGroup, this.helperGroup);
     this.materials = new Map();
     this.points = null;
     this.pointSize = 2;
@@ -60,6 +61,7 @@ export class Viewer {
     main.lookAt(this.controls.target);
 
     this.labels = new BoxLabels(els.main);
+    this.trackLabels = new BoxLabels(els.main);
 
     this.raycaster = new THREE.Raycaster();
     new ResizeObserver(() => this.resize()).observe(container);
@@ -226,6 +228,22 @@ export class Viewer {
     this.requestRender();
   }
 
+  // Track proposals: edges and a heading in the colour of their confidence over a fill of it, a label
+  // with class and confidence; the highlighted one white with a brighter fill. [{key, box, color, label}]
+  setTrackProposals(list, highlightKey) {
+    this.trackGroup.clear();
+    for (const t of list || []) {
+      const on = t.key === highlightKey;
+      const mat = this.material("line", on ? 0xffffff : t.color, 1);
+      const g = new THREE.Group().add(new THREE.LineSegments(UNIT_EDGES, mat), new THREE.LineSegments(HEADING, mat),
+                                      new THREE.Mesh(UNIT_FILL, this.material("fill", t.color, on ? 0.35 : 0.18)));
+      this.trackGroup.add(placeBox(g, t.box));
+    }
+    this.trackLabels.sync((list || []).map((t) => ({ uid: `track:${t.key}`, box: t.box, label: t.label, color: t.color })),
+                          highlightKey === null ? null : `track:${highlightKey}`);
+    this.requestRender();
+  }
+
   // Pans the bird's-eye view onto a box that is outside it (the zoom stays).
   reveal(b) {
     if (this.project("bev", b[0], b[1], b[2]).inside) return;
@@ -356,10 +374,12 @@ export class Viewer {
         continue;
       }
       this.proposalGroup.visible = name === "main" || name === "bev";
+      this.trackGroup.visible = name === "main" || name === "bev";
       this.helperGroup.visible = name === "main" || name === "bev";
       r.render(this.scene, this.cameras[name]);
     }
     this.labels.place(this.cameras.main, this.rect("main"));
+    this.trackLabels.place(this.cameras.main, this.rect("main"));
     const callbacks = this.renderCallbacks;
     this.renderCallbacks = [];
     for (const fn of callbacks) fn(performance.now());

@@ -137,7 +137,8 @@ class TrackProposals(AssignmentAPIView):
     @extend_schema(tags=TAG, responses={200: s.TrackProposalSerializer(many=True), **_errors(403, 404)},
                    summary="The task's whole-track pre-labels (the auto tool), doubtful first")
     def get(self, request, pk):
-        return Response(act.track_proposals(self.assignment(pk)))
+        assignment = self.assignment(pk)
+        return Response(act.with_decisions(assignment, act.track_proposals(assignment)))
 
 
 class OneClick(AssignmentAPIView):

@@ -73,6 +73,7 @@ from tasks.actions.annotation.settings import (
     tool_settings,
 )
 from tasks.actions.annotation.submit import submit
+from tasks.actions.annotation.track_decisions import TRACK_EVENT_KINDS, track_decisions, with_decisions
 from tasks.actions.annotation.track_proposals import track_proposals
 from tasks.configurations import FEATURES
 from tasks.timing import IDLE_AFTER_S, active_seconds, object_times, timing_summary
@@ -91,5 +92,6 @@ __all__ = [
     "clean_events", "record_events", "SETTING_RULES", "TRACKERS", "clean_settings", "default_settings",
     "save_tool_settings", "tool_settings", "submit", "IDLE_AFTER_S", "active_seconds", "object_times",
     "timing_summary", "warm_frame", "check_track_size", "clean_pixel", "frame_image_for", "image_click_at",
-    "image_of", "scene_frame", "scene_frame_note", "track_proposals",
+    "image_of", "scene_frame", "scene_frame_note", "track_proposals", "TRACK_EVENT_KINDS", "track_decisions",
+    "with_decisions",
 ]

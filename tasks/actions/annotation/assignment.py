@@ -11,7 +11,8 @@ from tasks.models import Assignment, Frame
 
 OPEN_STATUSES = (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS)
 FEATURE_NAMES = {"draw": "Drawing", "oneclick": "One-click", "motion": "The motion-model tracker",
-                 "guided": "Guided tracking", "proposals": "Proposals"}
+                 "guided": "Guided tracking", "proposals": "Proposals",
+                 "tracks": "Track proposals"}
 
 
 def tool_features(assignment: Assignment) -> list[str]:

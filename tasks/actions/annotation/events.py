@@ -2,6 +2,8 @@
 
 An ``action`` event (``tasks.effort``: one per user action that creates or changes a box) must say
 which kind it is in ``data.what``; its ``box`` (a box uid) may name a box created in the same batch.
+A decision about a track proposal (``track_accept``, ``track_reject``, ``track_reopen``) is checked by
+``track_decisions``.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from django.db import transaction
 from sane.errors import InputError
 from tasks.actions.annotation.assignment import assignment_frames, is_open
 from tasks.actions.annotation.boxes import _when
+from tasks.actions.annotation.track_decisions import TRACK_EVENT_KINDS, clean_track_event
 from tasks.effort import ACTION_KIND, ACTION_WHATS
 from tasks.models import AnnotationEvent, Assignment, Box
 from tasks.timing import BOX_EVENT_KINDS
@@ -71,6 +74,8 @@ def _clean_event(assignment, e, uid, frames, boxes, known) -> AnnotationEvent | 
     if kind == ACTION_KIND and data.get("what") not in ACTION_WHATS:
         raise InputError(f"an action event's data.what must be one of {list(ACTION_WHATS)}, "
                          f"got {data.get('what')!r}")
+    if kind in TRACK_EVENT_KINDS:
+        clean_track_event(assignment, kind, data)
     if uid and uid in known:
         return None
     known.add(uid)

@@ -90,6 +90,10 @@ class TrackProposalSerializer(serializers.Serializer):
     class_name = serializers.CharField(allow_null=True)
     confidence = serializers.FloatField(help_text="0..1 from the track's evidence; the list sorts by it, lowest first")
     frames = TrackProposalFrameSerializer(many=True)
+    decision = serializers.ChoiceField(choices=["accepted", "rejected"], allow_null=True,
+                                       help_text="the worker's decision (the newest track_accept / track_reject / "
+                                                 "track_reopen event); null while undecided")
+    track_id = serializers.IntegerField(allow_null=True, help_text="the accepted boxes' track id; null otherwise")
 
 
 class SubmitResponseSerializer(serializers.Serializer):
