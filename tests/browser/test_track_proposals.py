@@ -145,7 +145,8 @@ def test_accept_reject_and_edit_a_track(chromium, live_server, tool_scene):
 
     # everything reached the database: the boxes, the decisions and the events
     wait_saved(page)
-    stored = {b.frame.index: b for b in Box.objects.filter(assignment=assignment, deleted=False).select_related("frame")}
+    rows = Box.objects.filter(assignment=assignment, deleted=False).select_related("frame")
+    stored = {b.frame.index: b for b in rows}
     assert sorted(stored) == list(FRAMES)
     for f, row in stored.items():
         np.testing.assert_allclose(row.as_array(), after_d[f], atol=1e-6)
