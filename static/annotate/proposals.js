@@ -40,9 +40,10 @@ export class Proposals {
     const list = this.byFrame.get(app.frame) || [];
     const boxes = app.store.live(app.frame);
     const minScore = app.settings.show_unlikely_proposals ? 0 : (app.info.proposal_min_score ?? 0);
+    const tracks = app.trackProposals.visible(); // a track proposal shown over one shows it already
     return list.filter((p) => p.score >= minScore && p.point_count >= PROPOSAL_MIN_POINTS
       && !footprintsOverlap(EGO_FOOTPRINT, p.box) && this.objectPoints(p) >= OBJECT_MIN_POINTS
-      && !boxes.some((b) => footprintsOverlap(b.box, p.box)) && !app.trackProposals.covers(p.box)) // a track proposal shows it already
+      && !boxes.some((b) => footprintsOverlap(b.box, p.box)) && !tracks.some((t) => footprintsOverlap(t.box, p.box)))
       .sort((a, b) => Math.hypot(a.box[0], a.box[1]) - Math.hypot(b.box[0], b.box[1]))
       .slice(0, PROPOSAL_MAX_SHOWN);
   }

@@ -113,9 +113,6 @@ export class TrackProposals {
     return out;
   }
 
-  // Whether a shown track covers this box (the per-frame proposals under it are not shown twice).
-  covers(box) { return this.visible().some((t) => footprintsOverlap(t.box, box)); }
-
   current() {
     const t = this.highlighted === null ? null : this.byKey(this.highlighted);
     return t && !this.decisions.has(t.key) ? t : null;
@@ -128,7 +125,7 @@ export class TrackProposals {
 
   label(t) {
     const span = t.frames.length ? `${t.frames[0].frame}–${t.frames[t.frames.length - 1].frame}` : "–";
-    return `${t.class_name || "?"} · ${Math.round(t.confidence * 100)}% · frames ${span}`;
+    return `${t.class_name || "other class"} · ${Math.round(t.confidence * 100)}% · frames ${span}`;
   }
 
   // --- keys ------------------------------------------------------------------------------------
@@ -206,7 +203,7 @@ export class TrackProposals {
     const decision = { decision: "rejected", track_id: null };
     this.highlighted = null;
     this.setDecision(t.key, decision);
-    app.writeAll(`reject track ${t.class_name || "?"} (${Math.round(t.confidence * 100)}%)`, [],
+    app.writeAll(`reject track ${t.class_name || "of another class"} (${Math.round(t.confidence * 100)}%)`, [],
                  [{ key: t.key, before: null, after: decision }]);
     this.record(t.key, decision);
     app.refresh();
@@ -282,7 +279,7 @@ export class TrackProposals {
     const shown = this.visible();
     if (this.highlighted !== null && !this.current()) this.highlighted = null;
     app.viewer.setTrackProposals(shown.map((t) => ({ key: t.key, box: t.box, color: confidenceColor(t.confidence),
-                                                     label: `track · ${t.class_name || "?"} ${Math.round(t.confidence * 100)}%` })),
+                                                     label: `track · ${t.class_name || "other class"} ${Math.round(t.confidence * 100)}%` })),
                                  this.highlighted);
     if (!this.enabled()) return;
     $("track-panel").hidden = app.readOnly && !this.tracks.length;
