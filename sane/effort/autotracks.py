@@ -2,10 +2,13 @@
 
 The tool (static/annotate/track_proposals.js) shows each undecided track's box on the frames it
 spans; accepting a track writes its boxes on all of them in one action, rejecting it hides it on all
-of them. A box of an accepted track the person edits makes that frame a keyframe: the correction
-re-fits the track's later frames, its size on all of them (one size for a rigid object) and its
-position and heading fading linearly to nothing at the track's end. The offline driver annotates
-frames in order, so only the frames after an edit are still to come.
+of them. A box of an accepted track the person edits makes that frame a keyframe, and the
+correction (the centre's offset in the box's own axes, the size, the heading) re-fits the track's
+other frames: between two keyframes it fades linearly from one keyframe's correction to the other's,
+beyond the last keyframe it holds (a pre-label's error is mostly the track's own: the size of a rigid
+object, the centre of a side the scanner never saw). The offline driver annotates frames in order,
+so only the frames after an edit are still to come, and none of them is a keyframe yet: the whole
+correction carries to the end of the track.
 """
 
 from __future__ import annotations
@@ -46,8 +49,8 @@ def tracks_from_answer(answer: list[dict]):
 
 def refit_after_edit(boxes: np.ndarray, k: int, edited) -> np.ndarray:
     """The track's boxes (T, 7) after the person set box ``k`` to ``edited``: box k is the edit; each
-    later box j takes the same size change in full and the centre offset (in the box's own axes) and
-    turn at weight 1 - (j - k) / (T - k); earlier boxes are kept (already done)."""
+    later box takes the same correction (size change, centre offset in its own axes, turn); earlier
+    boxes are kept (already done)."""
     out = np.asarray(boxes, dtype=np.float64).copy()
     edited = np.asarray(edited, dtype=np.float64).reshape(7)
     old = out[k].copy()
@@ -61,7 +64,7 @@ def refit_after_edit(boxes: np.ndarray, k: int, edited) -> np.ndarray:
     n = out.shape[0]
     if k + 1 < n:
         j = np.arange(k + 1, n)
-        w = 1.0 - (j - k) / float(n - k)
+        w = np.ones(j.size)  # no keyframe after this one: the correction holds to the track's end
         yaw = out[j, 6]
         cj, sj = np.cos(yaw), np.sin(yaw)
         out[j, 0] += w * (cj * along - sj * across)

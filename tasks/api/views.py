@@ -138,7 +138,8 @@ class TrackProposals(AssignmentAPIView):
                    summary="The task's whole-track pre-labels (the auto tool), doubtful first")
     def get(self, request, pk):
         assignment = self.assignment(pk)
-        return Response(act.track_proposals(assignment, precompute.min_shown_score(assignment.task.scene.project)))
+        shown = act.track_proposals(assignment, precompute.min_shown_score(assignment.task.scene.project))
+        return Response(act.with_decisions(assignment, shown))
 
 
 class OneClick(AssignmentAPIView):

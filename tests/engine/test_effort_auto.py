@@ -34,8 +34,7 @@ def test_an_edit_refits_the_later_frames_and_keeps_the_earlier_ones():
     assert np.allclose(out[0], boxes[0])  # before the keyframe: done already
     assert np.allclose(out[1], edited)
     assert np.allclose(out[2:, 3], 4.5)  # one size for a rigid object: the whole rest of the track
-    shifts = out[2:, 1] - boxes[2:, 1]
-    assert np.allclose(shifts, 0.4 * np.array([0.75, 0.5, 0.25]))  # the offset fades to the track's end
+    assert np.allclose(out[2:, 1] - boxes[2:, 1], 0.4)  # no keyframe after: the correction holds
     assert np.allclose(out[2:, 0], boxes[2:, 0])
 
 
@@ -45,7 +44,7 @@ def test_the_offset_follows_each_box_s_own_axes():
     edited = boxes[0].copy()
     edited[0] += 0.3  # 30 cm forward, along its heading
     out = refit_after_edit(boxes, 0, edited)
-    assert out[2, 1] - boxes[2, 1] == pytest.approx(0.3 / 3)  # forward is +y once it faces +y
+    assert out[2, 1] - boxes[2, 1] == pytest.approx(0.3)  # forward is +y once it faces +y
     assert out[2, 0] == pytest.approx(boxes[2, 0])
 
 
@@ -63,7 +62,7 @@ def test_shown_tracks_offer_accept_reject_and_hide_the_unlikely():
     assert shown.undecided_on(3) == [] and shown.offer(3, drive(2, x0=30.0)[1]) == (None, 0.0)
     moved = drive(5)[3] + np.array([0.3, 0, 0, 0, 0, 0, 0])
     shown.edited(1, 3, moved)
-    assert np.allclose(shown.box(1, 3)[0], moved) and shown.box(1, 4)[0][0] == pytest.approx(14.0 + 0.3 / 2)
+    assert np.allclose(shown.box(1, 3)[0], moved) and shown.box(1, 4)[0][0] == pytest.approx(14.0 + 0.3)
 
 
 def test_the_platform_answer_reads_as_tracks():

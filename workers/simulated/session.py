@@ -207,7 +207,8 @@ class Session:
         self.track_uids[key] = uids
         self.tracks.accept(key, track_id)
         tool.last_class = cls
-        tool.action("accept_track", index, uids[index], track_key=int(key), frames=len(uids))
+        tool.event("track_accept", index, data={"track_key": int(key), "track_id": track_id, "frames": sorted(uids)})
+        tool.action("accept_track", index, uids[index], track=int(key), boxes=len(uids))
         return uids[index]
 
     def refit_track(self, key: int, index: int) -> None:
@@ -233,7 +234,8 @@ class Session:
                 continue
             self.tracks.reject(key)
             self.clock.advance(LOOK * self.profile.time_factor + self.policy_clock.tick("accept", ("reject",)))
-            self.tool.action("reject_track", index, None, track_key=int(key))
+            self.tool.event("track_reject", index, data={"track_key": int(key)})
+            self.tool.action("reject_track", index, None, track=int(key))
 
     def annotate_frame(self, frame: _Frame, final: dict, result: SessionResult) -> dict:
         now: dict[int, tuple[int, str]] = {}
