@@ -29,7 +29,15 @@ from workers.actions.publishing import expire_publication, plan_publication, pub
 from workers.actions.sync import sync_publication
 from workers.backends import NAMES
 from workers.errors import CrowdError
-from workers.models import CrowdAssignment, CrowdPolicy, Payment, Publication, QualificationResult, Worker
+from workers.models import (
+    CrowdAssignment,
+    CrowdPolicy,
+    Payment,
+    Publication,
+    QualificationResult,
+    RejectionCategory,
+    Worker,
+)
 
 
 def _dollars(cents) -> str:
@@ -46,8 +54,8 @@ class ReadOnly(admin.ModelAdmin):
 
 @admin.register(CrowdPolicy)
 class CrowdPolicyAdmin(admin.ModelAdmin):
-    list_display = ("project", "reward", "auto_approve", "auto_reject", "min_agreement_iou", "min_gold_iou",
-                    "min_gold_recall", "bonus_cents", "max_assignments_per_worker")
+    list_display = ("project", "reward", "prolific_fee", "auto_approve", "auto_reject", "min_agreement_iou",
+                    "min_gold_iou", "min_gold_recall", "bonus_cents", "max_assignments_per_worker")
     fieldsets = [
         ("Offer", {"fields": ["project", "title", "description", "keywords", "reward_cents", "assignment_duration_s",
                               "lifetime_s", "auto_approval_delay_s", "qualification_requirements"]}),
@@ -56,11 +64,19 @@ class CrowdPolicyAdmin(admin.ModelAdmin):
         ("Approval from QA", {"fields": ["auto_approve", "auto_reject", "min_agreement_iou", "min_gold_iou",
                                          "min_gold_recall", "min_trust", "qa_timeout_s", "reject_feedback"]}),
         ("Bonus", {"fields": ["bonus_cents", "bonus_min_agreement_iou", "bonus_reason"]}),
+        ("Prolific", {"fields": ["prolific_fee_rate", "estimated_minutes", "prolific_rejection_category"],
+                      "description": "Prolific's service fee is a setting of your workspace's plan: the dry run "
+                                     "adds it to every reward, and nothing is published on Prolific without it. "
+                                     "The API token comes from PROLIFIC_TOKEN in the server's environment."}),
     ]
 
     @admin.display(description="reward")
     def reward(self, obj):
         return _dollars(obj.effective_reward_cents())
+
+    @admin.display(description="Prolific fee")
+    def prolific_fee(self, obj):
+        return "-" if obj.prolific_fee_rate is None else f"{obj.prolific_fee_rate * 100:.1f} %"
 
 
 class PublishForm(forms.Form):
@@ -166,8 +182,18 @@ class PublicationAdmin(ReadOnly):
         if request.method == "POST" and form.is_valid():
             project, backend, sandbox = (form.cleaned_data[k] for k in ("project", "backend", "sandbox"))
             selected = form.cleaned_data["task_rows"]
-            if request.POST.get("confirm") == "1":
-                result = publish_project(project, backend, sandbox=sandbox, tasks=selected)
+            # Prolific spends real money with no sandbox: it publishes exactly the plan the manager saw
+            stale = backend == "prolific" and request.POST.get("plan_digest") != plan_publication(
+                project, backend, sandbox=sandbox, tasks=selected).digest()
+            if request.POST.get("confirm") == "1" and stale:
+                messages.error(request, "the plan changed since the dry run you saw (or none was seen): review "
+                                        "it below and publish again")
+            elif request.POST.get("confirm") == "1":
+                try:
+                    result = publish_project(project, backend, sandbox=sandbox, tasks=selected)
+                except CrowdError as exc:
+                    messages.error(request, f"nothing was published: {exc.message}")
+                    return redirect(reverse("admin:workers_publication_publish") + f"?project={project.pk}")
                 for task, error in result.errors:
                     messages.error(request, f"{task}: {error}")
                 if result.published:
@@ -220,7 +246,11 @@ for model, model_admin in ((Project, CrowdProjectAdmin), (AnnotationTask, CrowdA
 
 class DecisionForm(forms.Form):
     feedback = forms.CharField(widget=forms.Textarea(attrs={"rows": 3, "cols": 80}), required=False,
-                               help_text="what the worker is told (required to reject)")
+                               help_text="what the worker is told (required to reject; Prolific: 100 characters "
+                                         "at least)")
+    rejection_category = forms.ChoiceField(required=False, help_text="Prolific only: the rejection's category",
+                                           choices=[("", "the crowd policy's category"),
+                                                    *RejectionCategory.choices])
     amount_cents = forms.IntegerField(min_value=1, required=False, help_text="bonus only")
 
 
@@ -243,7 +273,8 @@ def _decision_page(modeladmin, request, queryset, action: str, title: str, needs
                                           reason="approved in the admin")
                     elif action == "reject":
                         decisions.reject(crowd.assignment, feedback, by=request.user.get_username(),
-                                         reason="rejected in the admin")
+                                         reason="rejected in the admin",
+                                         category=form.cleaned_data.get("rejection_category") or "")
                     else:
                         decisions.send_bonus(crowd.assignment, amount, feedback or "Thank you for your work.",
                                              label=f"admin{amount}")

@@ -79,3 +79,46 @@ def mturk_backoff_s() -> float:
 
 def builtin_fee_rate() -> float:
     return float(setting("CROWD_BUILTIN_FEE_RATE", 0.0))
+
+
+# --- Prolific (https://docs.prolific.com/api-reference) -------------------------------------------------
+PROLIFIC_API_URL = "https://api.prolific.com/api/v1"
+PROLIFIC_COMPLETION_URL = "https://app.prolific.com/submissions/complete?cc={code}"
+
+
+def prolific_token() -> str:
+    """PROLIFIC_TOKEN from the environment (or settings): never stored in the database, never printed."""
+    return str(setting("PROLIFIC_TOKEN", "") or "")
+
+
+def prolific_api_url() -> str:
+    """PROLIFIC_API_URL: Prolific's API root; a test or a recording stands in by changing it."""
+    return str(setting("PROLIFIC_API_URL", PROLIFIC_API_URL)).rstrip("/")
+
+
+def prolific_completion_url() -> str:
+    """Where a finished participant is sent, ``{code}`` replaced by the study's completion code."""
+    return str(setting("PROLIFIC_COMPLETION_URL", PROLIFIC_COMPLETION_URL))
+
+
+def prolific_timeout_s() -> float:
+    return float(setting("PROLIFIC_TIMEOUT_S", 20.0))
+
+
+def prolific_retries() -> int:
+    """How many times a 429 or (for calls safe to repeat) a 5xx is tried again before the error is shown."""
+    return int(setting("PROLIFIC_RETRIES", 2))
+
+
+def prolific_max_wait_s() -> float:
+    """The longest Retry-After the back end waits for by itself; a longer one is shown to the manager."""
+    return float(setting("PROLIFIC_MAX_RETRY_WAIT_S", 10.0))
+
+
+def prolific_webhook_secret() -> str:
+    """PROLIFIC_WEBHOOK_SECRET: the hook subscription's secret; empty: the webhook endpoint refuses everything."""
+    return str(setting("PROLIFIC_WEBHOOK_SECRET", "") or "")
+
+
+def prolific_webhook_max_age_s() -> int:
+    return int(setting("PROLIFIC_WEBHOOK_MAX_AGE_S", 300))

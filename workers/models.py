@@ -32,6 +32,24 @@ class TrustChange(models.Model):
 class Backend(models.TextChoices):
     BUILTIN = "builtin", "built-in links"
     MTURK = "mturk", "Amazon Mechanical Turk"
+    PROLIFIC = "prolific", "Prolific"
+
+
+class RejectionCategory(models.TextChoices):
+    """Prolific's rejection categories (its transition call needs one to reject)."""
+
+    TOO_QUICKLY = "TOO_QUICKLY", "too quickly"
+    TOO_SLOWLY = "TOO_SLOWLY", "too slowly"
+    FAILED_INSTRUCTIONS = "FAILED_INSTRUCTIONS", "did not follow the instructions"
+    INCOMP_LONGITUDINAL = "INCOMP_LONGITUDINAL", "incomplete longitudinal study"
+    FAILED_CHECK = "FAILED_CHECK", "failed an attention check"
+    LOW_EFFORT = "LOW_EFFORT", "low effort"
+    MALINGERING = "MALINGERING", "malingering"
+    NO_CODE = "NO_CODE", "no completion code"
+    BAD_CODE = "BAD_CODE", "wrong completion code"
+    NO_DATA = "NO_DATA", "no data"
+    UNSUPP_DEVICE = "UNSUPP_DEVICE", "unsupported device"
+    OTHER = "OTHER", "other"
 
 
 class WorkerQuerySet(models.QuerySet):
@@ -137,6 +155,16 @@ class CrowdPolicy(models.Model):
     bonus_cents = models.PositiveIntegerField(default=0, help_text="bonus for high agreement; 0: none")
     bonus_min_agreement_iou = models.FloatField(default=0.8)
     bonus_reason = models.CharField(max_length=500, default="Thank you: your boxes agreed closely with the others'.")
+    # Prolific
+    prolific_fee_rate = models.FloatField(
+        null=True, blank=True,
+        help_text="Prolific's service fee as a fraction of rewards and bonuses, as your workspace's plan says "
+                  "(e.g. 0.333 for 33.3 %, VAT included where it applies); empty: nothing is published on Prolific")
+    estimated_minutes = models.PositiveIntegerField(
+        null=True, blank=True, help_text="Prolific's estimated completion time; empty: a third of the time allowed")
+    prolific_rejection_category = models.CharField(
+        max_length=40, choices=RejectionCategory.choices, default=RejectionCategory.LOW_EFFORT,
+        help_text="the category Prolific records with a rejection made by the policy")
 
     class Meta:
         verbose_name_plural = "crowd policies"
@@ -253,6 +281,8 @@ class CrowdAssignment(models.Model):
     decided_by = models.CharField(max_length=150, blank=True)
     decision_state = models.CharField(max_length=20, choices=CallState.choices, default=CallState.NONE, blank=True)
     decision_error = models.TextField(blank=True)
+    rejection_category = models.CharField(max_length=40, blank=True, choices=RejectionCategory.choices,
+                                          help_text="Prolific: the category sent with the rejection")
     synced_at = models.DateTimeField(null=True, blank=True)
     created_at = models.DateTimeField(auto_now_add=True)
 
@@ -289,6 +319,10 @@ class Payment(models.Model):
     attempts = models.PositiveIntegerField(default=0)
     last_error = models.TextField(blank=True)
     note = models.CharField(max_length=300, blank=True)
+    external_id = models.CharField(max_length=200, blank=True,
+                                   help_text="the backend's id of this payment (Prolific: the bonus set up)")
+    pay_sent_at = models.DateTimeField(null=True, blank=True,
+                                       help_text="when the call that pays (not idempotent) was made: never made again")
     created_at = models.DateTimeField(auto_now_add=True)
     sent_at = models.DateTimeField(null=True, blank=True)
 

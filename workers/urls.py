@@ -11,4 +11,6 @@ urlpatterns = [
     path("crowd/done/<str:signed>/", views.done, name="done"),
     path("crowd/mturk/submit/<str:signed>/", views.mturk_submit, name="mturk_submit"),
     path("crowd/mturk/<str:slug>/", views.mturk, name="mturk"),
+    path("crowd/prolific/hooks/", views.prolific_hook, name="prolific_hook"),
+    path("crowd/prolific/<str:slug>/", views.prolific, name="prolific"),
 ]

@@ -10,14 +10,15 @@ from __future__ import annotations
 import re
 
 from django.db import IntegrityError
-from django.http import HttpResponseRedirect
+from django.http import HttpResponseRedirect, JsonResponse
 from django.shortcuts import get_object_or_404, render
 from django.views.decorators.clickjacking import xframe_options_exempt
-from django.views.decorators.http import require_GET, require_http_methods
+from django.views.decorators.csrf import csrf_exempt
+from django.views.decorators.http import require_GET, require_http_methods, require_POST
 
 from tasks.models import Assignment
 from workers import links
-from workers.actions.enrolment import accept_mturk, new_builtin_worker, start_builtin
+from workers.actions.enrolment import accept_mturk, accept_prolific, new_builtin_worker, start_builtin
 from workers.actions.submission import SUBMITTED, on_assignment_submitted
 from workers.errors import Refused
 from workers.framing import allow_mturk_frame, deny_frame, frame_for_assignment
@@ -123,6 +124,8 @@ def done(request, signed):
     result = on_assignment_submitted(assignment)  # idempotent: the code made at submission
     if result.get("backend") == "mturk":
         return allow_mturk_frame(HttpResponseRedirect(links.mturk_submit_path(assignment)))
+    if result.get("backend") == "prolific":  # back to Prolific with the study's completion code
+        return deny_frame(HttpResponseRedirect(result["redirect_url"]))
     response = render(request, "workers/done.html", {"submitted": True, "code": result.get("completion_code"),
                                                     "redirect_url": result.get("redirect_url")})
     return deny_frame(response)
@@ -161,3 +164,37 @@ def mturk_submit(request, signed):
     response = render(request, "workers/mturk_submit.html", {"post_to": result["post_to"],
                                                              "fields": result["fields"].items()})
     return allow_mturk_frame(response)
+
+
+@require_GET
+def prolific(request, slug):
+    """The study URL Prolific opens: PROLIFIC_PID, STUDY_ID and SESSION_ID in the query; the tool after that."""
+    pub = get_object_or_404(Publication.objects.select_related("task__scene__project"), slug=slug,
+                            backend="prolific")
+    ids = [(request.GET.get(k) or "").strip() for k in ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")]
+    try:
+        assignment = accept_prolific(pub, *ids)
+    except Refused as exc:
+        return _refused(request, exc, status=400 if "lacks" in exc.message or "not valid" in exc.message else 403)
+    return deny_frame(HttpResponseRedirect(_next_page(assignment)))
+
+
+@csrf_exempt
+@require_POST
+def prolific_hook(request):
+    """Prolific's webhooks: the signature checked, then the study they name is synced (a keyed, idempotent job).
+
+    The payload only says which study or submission changed; what changed is read back from Prolific's API by
+    the sync, so a forged or replayed event could at most cause a harmless extra sync, and none passes the
+    signature check (X-Prolific-Request-Signature: base64 HMAC-SHA256 of timestamp + body)."""
+    from workers.actions.webhooks import handle_prolific_hook
+    from workers.errors import CrowdError
+
+    try:
+        result = handle_prolific_hook(request.body, request.headers.get("X-Prolific-Request-Signature", ""),
+                                      request.headers.get("X-Prolific-Request-Timestamp", ""))
+    except Refused as exc:
+        return JsonResponse({"error": exc.message}, status=403 if exc.code == "signature" else 400)
+    except CrowdError as exc:  # the sync failed (Prolific down...): 503, Prolific sends the hook again
+        return JsonResponse({"error": exc.message}, status=503)
+    return JsonResponse(result)

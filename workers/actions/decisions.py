@@ -19,7 +19,7 @@ from tasks.models import Assignment
 from workers.actions.publishing import backend_for, fee_backend
 from workers.backends.base import CrowdBackend
 from workers.errors import CrowdError, CrowdRequestError
-from workers.models import CrowdAssignment, Payment, worker_of
+from workers.models import CrowdAssignment, CrowdPolicy, Payment, worker_of
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +92,8 @@ def approve(assignment: Assignment, feedback: str = "", by: str = "policy", reas
             defaults={"kind": Payment.Kind.REWARD, "worker": worker_of(current), "assignment": current,
                       "backend": pub.backend, "sandbox": pub.sandbox, "amount_cents": pub.reward_cents,
                       "fee_cents": pub.fee_cents, "reason": "reward for the approved assignment",
-                      "note": "" if pub.backend == "mturk" else "ledger: paid out through the marketplace"})
+                      "note": "" if pub.backend in ("mturk", "prolific")
+                      else "ledger: paid out through the marketplace"})
     if payment.status != Payment.Status.SENT:
         payment = _send(payment, lambda: _backend(crowd, backend).approve(crowd.external_id, crowd.feedback), crowd)
     Assignment.objects.filter(pk=assignment.pk).update(status=Assignment.Status.APPROVED)
@@ -111,8 +112,10 @@ def _record_decision(crowd: CrowdAssignment, decision: str, feedback: str, reaso
     crowd.save()
 
 def reject(assignment: Assignment, feedback: str, by: str = "policy", reason: str = "",
-           backend: CrowdBackend | None = None) -> CrowdAssignment:
-    """Reject with feedback the worker sees (required); once approval was sent, rejection is refused."""
+           backend: CrowdBackend | None = None, category: str = "") -> CrowdAssignment:
+    """Reject with feedback the worker sees (required); once approval was sent, rejection is refused.
+    ``category``: Prolific's rejection category (empty: the crowd policy's); a rejection the backend would
+    refuse (Prolific: no category, a message under 100 characters) is refused before anything is recorded."""
     if not (feedback or "").strip():
         raise CrowdRequestError("a rejection needs feedback that tells the worker what was wrong")
     with transaction.atomic():
@@ -124,9 +127,14 @@ def reject(assignment: Assignment, feedback: str, by: str = "policy", reason: st
             raise CrowdError(f"assignment {assignment.pk} was already approved")
         if _rejection_sent(crowd):
             return crowd
+        chosen = _backend(crowd, backend)
+        if crowd.publication.backend == "prolific" and not category:
+            category = CrowdPolicy.for_project(current.task.scene.project).prolific_rejection_category
+        chosen.check_rejection(feedback, category)
+        crowd.rejection_category = category if crowd.publication.backend == "prolific" else ""
         _record_decision(crowd, CrowdAssignment.Decision.REJECTED, feedback, reason, by)
     try:
-        _backend(crowd, backend).reject(crowd.external_id, feedback)
+        chosen.reject(crowd.external_id, feedback, category=crowd.rejection_category)
     except CrowdError as exc:
         CrowdAssignment.objects.filter(pk=crowd.pk).update(decision_state=CrowdAssignment.CallState.FAILED,
                                                            decision_error=exc.message)
@@ -168,13 +176,78 @@ def send_bonus(assignment: Assignment, amount_cents: int, reason: str, label: st
             key=bonus_key(assignment, label),
             defaults={"kind": Payment.Kind.BONUS, "worker": worker_of(current), "assignment": current,
                       "backend": pub.backend, "sandbox": pub.sandbox, "amount_cents": int(amount_cents),
-                      "fee_cents": fee_backend(pub.backend, pub.sandbox).fee_cents(int(amount_cents), 1),
+                      "fee_cents": fee_backend(pub.backend, pub.sandbox, CrowdPolicy.for_project(
+                          current.task.scene.project)).fee_cents(int(amount_cents), 1),
                       "reason": reason})
     if payment.status == Payment.Status.SENT:
         return payment
+    chosen = _backend(crowd, backend)
+    if getattr(chosen, "two_step_bonus", False):
+        return _two_step_bonus(payment, crowd, chosen)
     worker_id = worker_of(crowd.assignment).external_id
     return _send(payment, lambda: _backend(crowd, backend).bonus(worker_id, crowd.external_id, payment.amount_cents,
                                                                  payment.reason, payment.key))
+
+
+def _two_step_bonus(payment: Payment, crowd: CrowdAssignment, backend) -> Payment:
+    """Prolific: set the bonus up (pays nothing; its id recorded), record the pay call, make it once.
+
+    The pay call is not idempotent, so ``pay_sent_at`` is committed before it is made and a retry never makes
+    it again: after a pay call that failed without an answer (a time-out, a 5xx) the retry asks Prolific
+    whether the submission shows the bonus and confirms it, else says so and waits for a person."""
+    pub = crowd.publication
+    Payment.objects.filter(pk=payment.pk).update(attempts=F("attempts") + 1)
+
+    def failed(exc: CrowdError, note: str = "") -> None:
+        Payment.objects.filter(pk=payment.pk).update(status=Payment.Status.FAILED, last_error=exc.message,
+                                                     **({"note": note} if note else {}))
+        log.error("bonus %s for assignment %s: %s", payment.key, payment.assignment_id, exc.message)
+
+    if payment.pay_sent_at is not None:  # paid before, or maybe: look, never pay again
+        try:
+            seen = backend.bonus_paid(crowd.external_id, payment.amount_cents)
+        except CrowdError as exc:
+            failed(exc)
+            raise
+        if not seen:
+            exc = CrowdError(f"bonus {payment.key}: the pay call was made at {payment.pay_sent_at:%Y-%m-%d %H:%M} "
+                             "UTC without a clear answer and Prolific does not show the bonus on the submission "
+                             "yet (it pays within minutes); it is not sent again: sync later, or check the "
+                             "submission on Prolific", code="pay-unconfirmed")
+            failed(exc, note="pay call made once; awaiting Prolific's confirmation")
+            raise exc
+        return _confirm(payment, "confirmed on the submission")
+    if not payment.external_id:
+        try:
+            set_up = backend.bonus_set_up(pub.external_id, crowd.external_id, payment.amount_cents)
+        except CrowdError as exc:
+            failed(exc)
+            raise
+        Payment.objects.filter(pk=payment.pk).update(external_id=str(set_up["id"]))
+        payment.external_id = str(set_up["id"])
+    now = timezone.now()
+    with transaction.atomic():  # the pay call is recorded, committed, before it is made
+        if Payment.objects.filter(pk=payment.pk, pay_sent_at__isnull=True).update(pay_sent_at=now) != 1:
+            raise CrowdError(f"bonus {payment.key} is being paid by another request")
+    try:
+        backend.bonus_pay(payment.external_id)
+    except CrowdError as exc:
+        from workers.backends.prolific import processed_maybe
+
+        if not processed_maybe(exc):  # refused before it was carried out: paying later is safe
+            Payment.objects.filter(pk=payment.pk).update(pay_sent_at=None)
+            failed(exc)
+        else:
+            failed(exc, note="pay call made once without an answer: confirmed by a later retry, never re-sent")
+        raise
+    return _confirm(payment, "")
+
+
+def _confirm(payment: Payment, note: str) -> Payment:
+    Payment.objects.filter(pk=payment.pk).update(status=Payment.Status.SENT, sent_at=timezone.now(), last_error="",
+                                                 **({"note": note} if note else {}))
+    payment.refresh_from_db()
+    return payment
 
 
 def retry_payment(payment: Payment, backend: CrowdBackend | None = None) -> Payment:

@@ -1,4 +1,4 @@
-"""A visitor becomes a worker with an assignment: built-in start links and MTurk's accepted HIT.
+"""A visitor becomes a worker with an assignment: built-in start links, MTurk's accepted HIT, Prolific's study.
 
 Limits are checked under a lock on the publication row, so two visitors cannot both take the last slot
 (nor the same slot of the project's experiment: the assignment's tool configuration comes from
@@ -7,6 +7,7 @@ Limits are checked under a lock on the publication row, so two visitors cannot b
 
 from __future__ import annotations
 
+import re
 import secrets
 from urllib.parse import urlsplit
 
@@ -133,5 +134,69 @@ def _accept_mturk(publication, assignment_id, worker_id, hit_id, submit_origin) 
                                            tool_config=configuration_for(pub.task, annotator=worker.annotator))
     CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=assignment_id,
                                    submit_to=submit_origin, remote_status="Accepted")
+    _touch(worker)
+    return assignment
+
+
+_PROLIFIC_ID = re.compile(r"^[A-Za-z0-9]{1,64}$")
+
+
+def accept_prolific(publication: Publication, participant_id: str, study_id: str, session_id: str) -> Assignment:
+    """A participant came from the Prolific study: their one assignment, whatever they reload or retry.
+
+    Prolific's ids are required (a visitor without them is refused and gets nothing). The session id is the
+    submission's id at Prolific. A participant who comes back with the same session resumes; one who returned
+    the study on Prolific and took it again (a new session) keeps the same assignment, rebound to the new
+    submission, unless their work was already submitted here: then they are told so and get no second one."""
+    ids = {"PROLIFIC_PID": participant_id, "STUDY_ID": study_id, "SESSION_ID": session_id}
+    missing = [k for k, v in ids.items() if not v]
+    if missing:
+        raise Refused("this page must be opened from the Prolific study: the link lacks " + ", ".join(missing)
+                      + " (open the study again on app.prolific.com)")
+    bad = [k for k, v in ids.items() if not _PROLIFIC_ID.match(v)]
+    if bad:
+        raise Refused("these Prolific ids are not valid: " + ", ".join(bad))
+    try:
+        with transaction.atomic():
+            return _accept_prolific(publication, participant_id, study_id, session_id)
+    except IntegrityError:  # two first loads at once: the other one won
+        with transaction.atomic():
+            return _accept_prolific(publication, participant_id, study_id, session_id)
+
+
+def _accept_prolific(publication, participant_id, study_id, session_id) -> Assignment:
+    pub = Publication.objects.select_for_update(of=("self",)).select_related("task__scene__project") \
+        .get(pk=publication.pk)
+    if pub.backend != "prolific":
+        raise Refused("this link belongs to another crowd backend")
+    if pub.external_id and study_id != pub.external_id:
+        raise Refused("this page does not belong to that Prolific study")
+    worker, _ = Worker.objects.get_or_create(backend="prolific", external_id=participant_id)
+    if worker.blocked:
+        raise Refused("this worker account may not take tasks")
+    same = CrowdAssignment.objects.select_related("assignment").filter(publication=pub, external_id=session_id).first()
+    if same is not None:
+        if same.assignment.annotator_id != worker.annotator_id:
+            raise Refused("this Prolific session belongs to another participant")
+        _touch(worker)
+        return same.assignment
+    earlier = CrowdAssignment.objects.select_related("assignment").filter(
+        publication=pub, assignment__annotator_id=worker.annotator_id).exclude(
+        assignment__status=Assignment.Status.EXPIRED).order_by("-created_at").first()
+    if earlier is not None:
+        if earlier.assignment.status not in (Assignment.Status.ASSIGNED, Assignment.Status.IN_PROGRESS):
+            raise Refused("you have already done this study (your work was submitted): it cannot be taken twice")
+        CrowdAssignment.objects.filter(pk=earlier.pk).update(external_id=session_id, remote_status="ACTIVE")
+        _touch(worker)
+        return earlier.assignment
+    if pub.status != Publication.Status.PUBLISHED or (pub.expires_at and pub.expires_at <= timezone.now()):
+        raise Refused("this task is no longer offered")
+    policy = CrowdPolicy.for_project(pub.task.scene.project)
+    _check_worker(worker, pub, policy)
+    _check_slot(pub)
+    assignment = Assignment.objects.create(task=pub.task, annotator=worker.annotator,
+                                           tool_config=configuration_for(pub.task, annotator=worker.annotator))
+    CrowdAssignment.objects.create(assignment=assignment, publication=pub, external_id=session_id,
+                                   remote_status="ACTIVE")
     _touch(worker)
     return assignment

@@ -28,13 +28,27 @@ log = logging.getLogger(__name__)
 OPEN_TASK_STATUSES = (AnnotationTask.Status.DRAFT, AnnotationTask.Status.PUBLISHED)
 
 
-def fee_backend(name: str, sandbox: bool) -> CrowdBackend:
+def fee_backend(name: str, sandbox: bool, policy: CrowdPolicy | None = None) -> CrowdBackend:
     """A backend object good for fee estimates only (no client, no call)."""
     if name == "mturk":
         from workers.backends.mturk import MTurkBackend  # loads boto3: only when MTurk is used
 
         return MTurkBackend(None, sandbox=sandbox)
+    if name == "prolific":
+        from workers.backends.prolific import ProlificBackend
+
+        return ProlificBackend(None, fee_rate=getattr(policy, "prolific_fee_rate", None))
     return backends.get_backend(name)
+
+
+def prolific_refusal(policy: CrowdPolicy) -> str:
+    """Why nothing may be published on Prolific yet ("" when it may): the fee must be known, the token set."""
+    if policy.prolific_fee_rate is None:
+        return (f"set Prolific's service fee in the crowd policy of {policy.project} (the rate your workspace's "
+                "plan charges, e.g. 0.333) before publishing: the cost shown must include it")
+    if not conf.prolific_token():
+        return "no Prolific API token: set PROLIFIC_TOKEN in the server's environment (Prolific > API tokens)"
+    return ""
 
 
 @dataclass
@@ -64,6 +78,7 @@ class Plan:
     sandbox: bool
     items: list[PlanItem] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    fee_note: str = ""  # how the fee was reckoned (Prolific: the rate from the crowd policy)
 
     @property
     def to_publish(self) -> list[PlanItem]:
@@ -76,6 +91,13 @@ class Plan:
     @property
     def assignments(self) -> int:
         return sum(i.max_assignments for i in self.to_publish)
+
+    def digest(self) -> str:
+        """What the manager saw in the dry run, in 12 characters: publishing with a stale digest is refused."""
+        import hashlib
+
+        rows = [(i.task.pk, i.action, i.max_assignments, i.reward_cents, i.fee_cents) for i in self.items]
+        return hashlib.sha256(repr((self.backend, self.sandbox, rows)).encode()).hexdigest()[:12]
 
     def summary(self) -> str:
         where = self.backend + (" sandbox" if self.sandbox else "")
@@ -103,12 +125,22 @@ def plan_publication(project, backend_name: str, sandbox: bool | None = None, ta
     sandbox = resolve_sandbox(backend_name, sandbox)
     policy = CrowdPolicy.for_project(project)
     reward = policy.effective_reward_cents()
-    fees = fee_backend(backend_name, sandbox)
+    fees = fee_backend(backend_name, sandbox, policy)
     existing = {p.task_id: p for p in Publication.objects.filter(task__scene__project=project, backend=backend_name,
                                                                  sandbox=sandbox)}
     plan = Plan(project=project, backend=backend_name, sandbox=sandbox)
     if backend_name == "mturk" and not conf.site_url().startswith("https://"):
         plan.warnings.append(f"SANE_SITE_URL is {conf.site_url()!r}: MTurk only frames https:// pages")
+    if backend_name == "prolific":
+        if policy.prolific_fee_rate is not None:
+            plan.fee_note = (f"Prolific service fee {policy.prolific_fee_rate * 100:.1f} % of each reward (the "
+                             "crowd policy's setting; bonuses are charged the same rate)")
+        refusal = prolific_refusal(policy)
+        if refusal:
+            plan.warnings.append(refusal)
+        if not conf.site_url().startswith("https://") and not conf.setting_bool("PROLIFIC_ALLOW_HTTP", False):
+            plan.warnings.append(f"SANE_SITE_URL is {conf.site_url()!r}: Prolific sends participants to a public "
+                                 "https:// page")
     for task in _tasks(project, tasks):
         n = assignments_wanted(task)
         plan.items.append(PlanItem(task=task, max_assignments=n, reward_cents=reward,
@@ -117,7 +149,7 @@ def plan_publication(project, backend_name: str, sandbox: bool | None = None, ta
 
 
 def start_url(backend_name: str, slug: str) -> str:
-    name = "workers:mturk" if backend_name == "mturk" else "workers:start"
+    name = {"mturk": "workers:mturk", "prolific": "workers:prolific"}.get(backend_name, "workers:start")
     return conf.site_url() + reverse(name, args=[slug])
 
 
@@ -158,7 +190,7 @@ def publish_task(task: AnnotationTask, backend: CrowdBackend, policy: CrowdPolic
         auto_approval_delay_s=policy.auto_approval_delay_s, start_url=pub.start_url,
         request_token=pub.request_token, annotation=f"sane:{pub.slug}",
         qualification_requirements=list(policy.qualification_requirements or []) if backend.name == "mturk" else [],
-        look_up_first=earlier)
+        look_up_first=earlier, estimated_minutes=int(policy.estimated_minutes or 0))
     try:
         result = backend.publish(spec)
     except CrowdError as exc:
@@ -192,8 +224,11 @@ def publish_project(project, backend_name: str, sandbox: bool | None = None, dry
     result = PublishResult(plan=plan)
     if dry_run or not plan.to_publish:
         return result
-    backend = backend or backends.get_backend(backend_name, sandbox=plan.sandbox)
     policy = CrowdPolicy.for_project(project)
+    if backend_name == "prolific" and prolific_refusal(policy):
+        raise CrowdConfigError(prolific_refusal(policy))  # before any row: nothing half-made
+    extra = {"policy": policy} if backend_name == "prolific" else {}  # Prolific's fee rate is the policy's
+    backend = backend or backends.get_backend(backend_name, sandbox=plan.sandbox, **extra)
     for item in plan.to_publish:
         try:
             result.published.append(publish_task(item.task, backend, policy))
@@ -205,6 +240,9 @@ def publish_project(project, backend_name: str, sandbox: bool | None = None, dry
 
 
 def backend_for(publication: Publication) -> CrowdBackend:
+    if publication.backend == "prolific":
+        policy = CrowdPolicy.for_project(publication.task.scene.project)
+        return backends.get_backend(publication.backend, sandbox=publication.sandbox, policy=policy)
     return backends.get_backend(publication.backend, sandbox=publication.sandbox)
 
 

@@ -8,6 +8,8 @@
   "fields": {"assignmentId": "...", "sane_saved": "1"},
   "next_url": <our page that posts that form inside MTurk's frame>}``
   (MTurk needs one field besides assignmentId in the posted form)
+- Prolific: ``{"backend": "prolific", "completion_code": <the study's code>, "next_url": <our done page>,
+  "redirect_url": "https://app.prolific.com/submissions/complete?cc=<code>"}`` (PROLIFIC_COMPLETION_URL)
 - staff assignments (no crowd row): ``{"backend": None, "next_url": None}``.
 
 Calling it again returns the same answer (the code is made once).
@@ -21,7 +23,7 @@ from django.db import transaction
 from django.utils import timezone
 
 from tasks.models import Assignment
-from workers import links
+from workers import conf, links
 from workers.errors import CrowdError
 from workers.models import CrowdAssignment, CrowdPolicy, Worker
 
@@ -57,6 +59,14 @@ def on_assignment_submitted(assignment: Assignment) -> dict:
             crowd.save(update_fields=changed)
         if assignment.annotator_id:
             Worker.objects.filter(annotator_id=assignment.annotator_id).update(last_seen_at=timezone.now())
+    if backend == "prolific":
+        from workers.backends.prolific import completion_code
+
+        code = crowd.completion_code or completion_code(crowd.publication.request_token)
+        if not crowd.completion_code:
+            CrowdAssignment.objects.filter(pk=crowd.pk).update(completion_code=code)
+        return {"backend": "prolific", "completion_code": code, "next_url": links.done_path(assignment),
+                "redirect_url": conf.prolific_completion_url().replace("{code}", code)}
     if backend == "mturk":
         return {"backend": "mturk", "post_to": crowd.submit_to.rstrip("/") + "/mturk/externalSubmit",
                 "fields": {"assignmentId": crowd.external_id, "sane_saved": "1"},

@@ -28,6 +28,7 @@ class PublishSpec:
     annotation: str  # our own reference, stored with the HIT (RequesterAnnotation), to find it again
     qualification_requirements: list = field(default_factory=list)
     look_up_first: bool = False  # a retry of an earlier attempt: find an existing HIT before creating
+    estimated_minutes: int = 0  # Prolific's estimated completion time; 0: made from the time allowed
 
 
 @dataclass(frozen=True)
@@ -66,8 +67,12 @@ class CrowdBackend(ABC):
         """Approve and pay the reward; approving an already approved assignment is not an error."""
 
     @abstractmethod
-    def reject(self, assignment_id: str, feedback: str) -> None:
-        """Reject with feedback the worker sees (required)."""
+    def reject(self, assignment_id: str, feedback: str, category: str = "") -> None:
+        """Reject with feedback the worker sees (required); ``category``: Prolific's rejection category."""
+
+    def check_rejection(self, feedback: str, category: str) -> None:
+        """Raise ``CrowdRequestError`` before anything is recorded when the backend would refuse this rejection."""
+        return None
 
     @abstractmethod
     def bonus(self, worker_id: str, assignment_id: str, amount_cents: int, reason: str, token: str) -> None:

@@ -34,7 +34,7 @@ class BuiltinBackend(CrowdBackend):
     def approve(self, assignment_id: str, feedback: str = "") -> None:
         return None  # the ledger entry is the approval
 
-    def reject(self, assignment_id: str, feedback: str) -> None:
+    def reject(self, assignment_id: str, feedback: str, category: str = "") -> None:
         return None
 
     def bonus(self, worker_id: str, assignment_id: str, amount_cents: int, reason: str, token: str) -> None:

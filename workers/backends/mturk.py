@@ -224,7 +224,7 @@ class MTurkBackend(CrowdBackend):
         except CrowdRequestError as exc:
             self._already(assignment_id, "Approved", exc)
 
-    def reject(self, assignment_id: str, feedback: str) -> None:
+    def reject(self, assignment_id: str, feedback: str, category: str = "") -> None:
         if not (feedback or "").strip():
             raise CrowdRequestError("MTurk requires feedback to reject an assignment: say what was wrong")
         try:
