@@ -187,14 +187,23 @@ def prolific_hook(request):
     The payload only says which study or submission changed; what changed is read back from Prolific's API by
     the sync, so a forged or replayed event could at most cause a harmless extra sync, and none passes the
     signature check (X-Prolific-Request-Signature: base64 HMAC-SHA256 of timestamp + body)."""
-    from workers.actions.webhooks import handle_prolific_hook
+    from celery.result import EagerResult
+
+    from workers import jobs
+    from workers.actions.webhooks import read_prolific_hook
     from workers.errors import CrowdError
 
     try:
-        result = handle_prolific_hook(request.body, request.headers.get("X-Prolific-Request-Signature", ""),
-                                      request.headers.get("X-Prolific-Request-Timestamp", ""))
+        payload, pub = read_prolific_hook(request.body, request.headers.get("X-Prolific-Request-Signature", ""),
+                                          request.headers.get("X-Prolific-Request-Timestamp", ""))
     except Refused as exc:
         return JsonResponse({"error": exc.message}, status=403 if exc.code == "signature" else 400)
-    except CrowdError as exc:  # the sync failed (Prolific down...): 503, Prolific sends the hook again
-        return JsonResponse({"error": exc.message}, status=503)
-    return JsonResponse(result)
+    answer = {"event": payload.get("event_type", ""), "publication": pub.pk if pub else None, "synced": False}
+    if pub is None:
+        return JsonResponse(answer)
+    try:
+        result = jobs.sync_publication.delay(pub.pk)  # keyed by the publication; with no broker it runs here
+    except CrowdError as exc:  # the sync failed (Prolific down...): 503, and Prolific sends the hook again
+        return JsonResponse({**answer, "error": exc.message}, status=503)
+    summary = result.result if isinstance(result, EagerResult) else None
+    return JsonResponse({**answer, "synced": True, "summary": summary or {}})

@@ -1,4 +1,4 @@
-"""Prolific's webhooks: check the signature, find the publication the event is about, sync it.
+"""Prolific's webhooks: check the signature, find the publication the event is about (the view syncs it).
 
 Prolific signs each hook: ``X-Prolific-Request-Signature`` is the base64 of HMAC-SHA256 over the
 ``X-Prolific-Request-Timestamp`` followed by the body, keyed with the subscription's secret
@@ -62,7 +62,8 @@ def publication_of(payload: dict) -> Publication | None:
     return None
 
 
-def handle_prolific_hook(body: bytes, sig: str, timestamp: str) -> dict:
+def read_prolific_hook(body: bytes, sig: str, timestamp: str) -> tuple[dict, Publication | None]:
+    """The verified event and the publication it is about (None: not ours); the caller queues its sync."""
     verify(body, sig, timestamp)
     try:
         payload = json.loads(body or b"{}")
@@ -70,14 +71,4 @@ def handle_prolific_hook(body: bytes, sig: str, timestamp: str) -> dict:
         raise Refused("the webhook body is not JSON") from None
     if not isinstance(payload, dict):
         raise Refused("the webhook body is not a JSON object")
-    pub = publication_of(payload)
-    if pub is None:
-        return {"event": payload.get("event_type", ""), "publication": None, "synced": False}
-    from celery.result import EagerResult
-
-    from workers import jobs
-
-    result = jobs.sync_publication.delay(pub.pk)  # keyed by the publication; with no broker it runs here
-    summary = result.result if isinstance(result, EagerResult) else None
-    return {"event": payload.get("event_type", ""), "publication": pub.pk, "synced": True,
-            "summary": summary or {}}
+    return payload, publication_of(payload)
