@@ -391,3 +391,17 @@ def test_unknown_error_types_are_never_swallowed(fake):
     with pytest.raises(CrowdError, match="Prolific has no such thing \\(404\\) to read the submission"):
         backend.submission("f" * 24)
     assert "fake-prolific" not in repr(backend.client)
+
+
+def test_expire_stops_the_study_and_a_stopped_study_takes_nobody(admin_client, client, fake):
+    task = prolific_task()
+    call_command("publish_tasks", "--project", task.scene.project.name, "--backend", "prolific", "--confirm",
+                 _digest(task))
+    pub = Publication.objects.get()
+    p1 = fake.participant(pub.external_id, "5f1e000000000000000000dd")
+    admin_client.post(reverse("admin:workers_publication_changelist"),
+                      {"action": "expire", "_selected_action": [pub.pk]}, follow=True)
+    pub.refresh_from_db()
+    assert pub.status == "expired" and fake.studies()[0]["status"] == "COMPLETED"
+    late = start(client, p1["url"])
+    assert late.status_code == 403 and b"no longer offered" in late.content and not Assignment.objects.exists()

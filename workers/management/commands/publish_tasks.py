@@ -53,7 +53,7 @@ class Command(BaseCommand):
         if plan.fee_note:
             self.stdout.write(plan.fee_note)
         self.stdout.write(("dry run: " if dry_run or unconfirmed else "") + plan.summary())
-        if unconfirmed and plan.to_publish:
+        if unconfirmed and plan.to_publish and not any("service fee" in w or "TOKEN" in w for w in plan.warnings):
             self.stdout.write(f"to publish this plan on Prolific: add --confirm {digest}")
         for pub in result.published:
             self.stdout.write(f"published {pub.task}: {pub.external_id} {pub.start_url}")
