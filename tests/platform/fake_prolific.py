@@ -10,7 +10,7 @@ following the documented state machines (https://docs.prolific.com/api-reference
 - submissions: a participant starting makes one ACTIVE; finishing at ``/submissions/complete?cc=CODE`` with the
   study's code makes it AWAITING REVIEW; ``POST /submissions/{id}/transition/`` APPROVE / REJECT (a category
   and a message of 100 characters or more) -> APPROVED / REJECTED, the same request again is ignored;
-  ``GET /studies/{id}/submissions/`` (paged), ``GET /submissions/{id}/`` (with ``bonus_payments`` in cents);
+  ``GET /submissions/?study={id}`` (paged), ``GET /submissions/{id}/`` (with ``bonus_payments`` in cents);
 - bonuses: ``POST /submissions/bonus-payments/`` sets one up (pays nothing), ``POST
   /bulk-bonus-payments/{id}/pay/`` pays it, **every time it is called** (as Prolific warns);
 - webhooks: each submission status change is kept as a signed delivery (``X-Prolific-Request-Signature``:
@@ -88,12 +88,12 @@ def error(status: int, detail) -> Reply:
     return Reply(status, {"error": {"status": status, "detail": detail}})
 
 
-def page(rows: list[dict], query: dict, path: str) -> dict:
+def page(rows: list[dict], query: dict, path: str, extra: str = "") -> dict:
     size = int(query.get("page_size", ["20"])[0])
     number = int(query.get("page", ["1"])[0])
     chunk = rows[(number - 1) * size:number * size]
     more = number * size < len(rows)
-    nxt = {"href": f"{BASE}{path}?page={number + 1}&page_size={size}"} if more else {"href": None}
+    nxt = {"href": f"{BASE}{path}?{extra}page={number + 1}&page_size={size}"} if more else {"href": None}
     return {"results": chunk, "_links": {"next": nxt}, "meta": {"count": len(rows)}}
 
 
@@ -218,6 +218,12 @@ class Handler(BaseHTTPRequestHandler):
             return 201, study
         if method == "GET" and path == "/studies/":
             return 200, page(list(st.studies.values()), query, path)
+        if method == "GET" and path == "/submissions/":
+            study = (query.get("study") or [""])[0]
+            if not study:
+                raise error(400, {"study": ["A study id is required."]})
+            rows = [s for s in st.submissions.values() if s["study_id"] == study]
+            return 200, page(rows, query, path, extra=f"study={study}&")
         m = re.fullmatch(r"/studies/(\w+)/(transition/|submissions/)?", path)
         if m:
             study = st.studies.get(m.group(1))

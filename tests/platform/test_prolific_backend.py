@@ -405,3 +405,20 @@ def test_expire_stops_the_study_and_a_stopped_study_takes_nobody(admin_client, c
     assert pub.status == "expired" and fake.studies()[0]["status"] == "COMPLETED"
     late = start(client, p1["url"])
     assert late.status_code == 403 and b"no longer offered" in late.content and not Assignment.objects.exists()
+
+
+def test_sync_reads_every_page_and_leaves_unfinished_submissions_out(fake, monkeypatch):
+    from workers.backends import prolific
+
+    task = prolific_task(wanted=3)
+    call_command("publish_tasks", "--project", task.scene.project.name, "--backend", "prolific", "--confirm",
+                 _digest(task))
+    pub = Publication.objects.get()
+    done = [_submitted_participant(fake, pub, f"5f1e0000000000000000000{i}") for i in (1, 2)]
+    fake.participant(pub.external_id, "5f1e00000000000000000003")  # started, not finished
+    monkeypatch.setattr(prolific, "PAGE_SIZE", 1)
+    rows = prolific.ProlificBackend().assignments(pub.external_id)
+    assert sorted(r.worker_id for r in rows) == ["5f1e00000000000000000001", "5f1e00000000000000000002"]
+    assert {r.status for r in rows} == {"Submitted"}
+    assert sync_publication(pub)["seen"] == 2 and Assignment.objects.count() == len(done)
+    assert sum(c["path"] == "/submissions/" for c in fake.state()["calls"]) == 6  # 3 pages of 1, twice

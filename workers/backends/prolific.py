@@ -9,7 +9,7 @@ Calls used (all under ``PROLIFIC_API_URL``, ``Authorization: Token $PROLIFIC_TOK
 
 - ``POST /studies/`` (a draft, status UNPUBLISHED), ``POST /studies/{id}/transition/ {"action": "PUBLISH"}``,
   ``GET /studies/`` (a retry finds the draft by its ``internal_name``), ``POST .. {"action": "STOP"}``;
-- ``GET /studies/{id}/submissions/`` (all pages), ``GET /submissions/{id}/``,
+- ``GET /submissions/?study={id}`` (all pages), ``GET /submissions/{id}/``,
   ``POST /submissions/{id}/transition/`` (APPROVE, or REJECT with ``rejection_category`` and a message of at
   least 100 characters; Prolific documents this call as idempotent);
 - ``POST /submissions/bonus-payments/`` (set up, pays nothing) then ``POST /bulk-bonus-payments/{id}/pay/``,
@@ -261,7 +261,7 @@ class ProlificBackend(CrowdBackend):
     # --- submissions --------------------------------------------------------------------------------
     def assignments(self, external_id: str) -> list[RemoteAssignment]:
         """Submissions that are done (awaiting review, approved, rejected); active and returned ones wait."""
-        out, path, params = [], f"/studies/{external_id}/submissions/", {"page_size": PAGE_SIZE}
+        out, path, params = [], "/submissions/", {"study": external_id, "page_size": PAGE_SIZE}
         while path:
             page = self._client().call("GET", path, "read the study's submissions", params=params, repeatable=True)
             for sub in page.get("results", []):
