@@ -448,7 +448,7 @@ class WorkerAdmin(admin.ModelAdmin):
 @admin.register(Payment)
 class PaymentAdmin(ReadOnly):
     list_display = ("key", "kind", "worker", "amount", "backend", "sandbox", "status", "attempts", "last_error",
-                    "created_at", "sent_at")
+                    "external_id", "pay_sent_at", "created_at", "sent_at")
     list_filter = ("kind", "status", "backend", "sandbox")
     search_fields = ("key", "worker__external_id")
     list_select_related = ("worker",)
