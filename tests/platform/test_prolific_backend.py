@@ -422,3 +422,27 @@ def test_sync_reads_every_page_and_leaves_unfinished_submissions_out(fake, monke
     assert {r.status for r in rows} == {"Submitted"}
     assert sync_publication(pub)["seen"] == 2 and Assignment.objects.count() == len(done)
     assert sum(c["path"] == "/submissions/" for c in fake.state()["calls"]) == 6  # 3 pages of 1, twice
+
+
+def test_the_qa_policy_approves_with_a_bonus_and_rejects_with_the_policys_category(fake):
+    from workers.actions.policy import apply_policy_to_submitted
+
+    task = prolific_task()
+    call_command("publish_tasks", "--project", task.scene.project.name, "--backend", "prolific", "--confirm",
+                 _digest(task))
+    pub = Publication.objects.get()
+    good = _submitted_participant(fake, pub, "5f1e000000000000000000e1")
+    poor = _submitted_participant(fake, pub, "5f1e000000000000000000e2")
+    Assignment.objects.filter(pk=good.pk).update(agreement_iou=0.9, gold_iou=0.9, gold_recall=1.0)
+    Assignment.objects.filter(pk=poor.pk).update(agreement_iou=0.1, gold_iou=0.2, gold_recall=0.0)
+    summary = apply_policy_to_submitted(project=task.scene.project)
+    assert (summary["approve"], summary["reject"], summary["bonus"], summary["errors"]) == (1, 1, 1, [])
+    assert apply_policy_to_submitted(project=task.scene.project)["approve"] == 0  # decided: nothing again
+    state = fake.state()
+    subs = {s["participant_id"]: s for s in state["submissions"].values()}
+    assert subs["5f1e000000000000000000e1"]["status"] == "APPROVED"
+    assert subs["5f1e000000000000000000e1"]["bonus_payments"] == [25]
+    assert [b["pay_calls"] for b in state["bonuses"].values()] == [1]
+    assert subs["5f1e000000000000000000e2"]["status"] == "REJECTED"
+    rejected = CrowdAssignment.objects.get(assignment=poor)
+    assert rejected.rejection_category == "LOW_EFFORT" and len(rejected.feedback) >= 100
