@@ -51,19 +51,20 @@ def task_tracks(task: AnnotationTask, min_confidence: float = 0.0, ontology=None
         frames[key].append({"frame": p.frame.index, "box": [float(v) for v in p.as_array()],
                             "point_count": p.point_count})
     tracks = [{**heads[k], "frames": frames[k]} for k in heads]
-    tracks += decoy_tracks(task, tracks, ontology)
+    last_key = (Proposal.objects.filter(frame__scene=scene, kind=Proposal.Kind.TRACK, model_version=version)
+                .order_by("-track_key").values_list("track_key", flat=True).first())
+    tracks += decoy_tracks(task, tracks, ontology, int(last_key or 0) + 1)
     tracks.sort(key=lambda t: (t["confidence"], t["key"]))
     return tracks
 
 
-def decoy_tracks(task: AnnotationTask, tracks: list[dict], ontology) -> list[dict]:
+def decoy_tracks(task: AnnotationTask, tracks: list[dict], ontology, next_key: int) -> list[dict]:
     """One one-frame decoy track per gold frame of the task that has a free spot (none without gold
-    frames or without real tracks to hide among)."""
+    frames or without real tracks to hide among), keyed from ``next_key`` on (past the scene's tracks)."""
     gold = sorted(int(i) for i in (task.gold_frames or []) if task.frame_start <= int(i) <= task.frame_end)
     if not gold or not tracks:
         return []
     confidence = round(float(np.median([t["confidence"] for t in tracks])), 4)
-    next_key = max(t["key"] for t in tracks) + 1
     out = []
     for frame in Frame.objects.filter(scene_id=task.scene_id, index__in=gold).order_by("index"):
         box = decoy_box(frame.load_points(), seed=DECOY_SEED * 100003 + task.pk * 131 + frame.index)

@@ -19,7 +19,7 @@ import { newUid, stateOf } from "./store.js";
 import { $, toast } from "./ui.js";
 
 const TRACK_EVENTS = ["track_accept", "track_reject", "track_reopen"];
-export const DOUBTFUL_BELOW = 0.5; // the list marks tracks below this confidence as doubtful
+export const DOUBTFUL_BELOW = 0.7; // the list marks tracks below this confidence as doubtful (the server sends those >= the shown score, 0.5)
 
 // Orange (doubtful) to green (confident), as 0xRRGGBB.
 export function confidenceColor(c) {

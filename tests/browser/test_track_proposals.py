@@ -32,7 +32,7 @@ def _store_tracks(tool_scene) -> dict[int, dict[int, list[float]]]:
         car = [float(v) for v in ref.as_array()]
         tracks[7][i] = car
         tracks[3][i] = [car[0], car[1] + 8.0, *car[2:]]
-    for key, score, cls in ((7, 0.9, "Car"), (3, 0.25, "Hovercraft")):
+    for key, score, cls in ((7, 0.9, "Car"), (3, 0.55, "Hovercraft")):
         for i, box in tracks[key].items():
             Proposal.objects.create(frame=tool_scene.scene.frames.get(index=i), kind=Proposal.Kind.TRACK,
                                     ordinal=key, track_key=key, class_name=cls, score=score, point_count=80,
@@ -87,7 +87,7 @@ def test_accept_reject_and_edit_a_track(chromium, live_server, tool_scene):
     # the panel lists the task's tracks, doubtful first; the hint line offers Shift+N
     assert [t["key"] for t in state(page)["trackProposals"]["tracks"]] == [3, 7]
     items = page.locator("#track-list li")
-    assert items.count() == 2 and "25%" in items.nth(0).inner_text() and "doubtful" in items.nth(0).inner_text()
+    assert items.count() == 2 and "55%" in items.nth(0).inner_text() and "doubtful" in items.nth(0).inner_text()
     assert "Car · 90%" in items.nth(1).inner_text()
     assert "Shift+N next track to check (2)" in page.locator("#hint-line").inner_text()
     assert sorted(state(page)["trackProposals"]["shown"]) == [3, 7]
@@ -140,7 +140,7 @@ def test_accept_reject_and_edit_a_track(chromium, live_server, tool_scene):
     # by half; the keyframe is kept, frames 0 and 1 (beyond it) too
     _goto(page, 4)
     page.keyboard.press("d")
-    after_d = {**after_w, 3: _moved(after_w[3], 0, -STEP, 0.5), 4: _moved(proposals[7][4], 0, -STEP)}
+    after_d = {**after_w, 3: _moved(after_w[3], 0, -STEP, 0.5), 4: _moved(after_w[4], 0, -STEP)}
     _boxes_are(page, track, after_d)
     assert [f for f, b in sorted(_track_boxes(page, track).items()) if not b["interpolated"]] == [2, 4]
 

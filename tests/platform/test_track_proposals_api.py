@@ -52,13 +52,17 @@ def test_track_proposals_need_the_tracks_feature(scene):
     assert worker_client(auto).get(api(auto, "track-proposals/")).status_code == 200
 
 
-def test_track_proposals_grouped_doubtful_first_on_the_task_frames(scene):
+def test_track_proposals_grouped_doubtful_first_on_the_task_frames(scene, settings):
     _tracks(scene)
-    a = make_assignment(scene, end=3, tool_config="auto")
+    settings.SANE_PROPOSAL_MIN_SCORE = "0.15"  # the score under which the tool hides a proposal hides a track too
+    a = make_assignment(scene, end=3, tool_config="auto", gold=())
     body = worker_client(a).get(api(a, "track-proposals/")).json()
     # the newest run only: the old run's track 5 is left out
     assert [t["key"] for t in body] == [2, 3, 1]  # confidence ascending: doubtful first; track 4 lies outside 0-3
     assert [t["confidence"] for t in body] == [0.2, 0.5, 0.9]
+    settings.SANE_PROPOSAL_MIN_SCORE = "0.3"
+    assert [t["key"] for t in worker_client(a).get(api(a, "track-proposals/")).json()] == [3, 1]
+    settings.SANE_PROPOSAL_MIN_SCORE = "0.15"
     by = {t["key"]: t for t in body}
     assert [f["frame"] for f in by[1]["frames"]] == [0, 1, 2, 3]  # frame 4 is not the task's
     assert [f["frame"] for f in by[2]["frames"]] == [1, 2] and [f["frame"] for f in by[3]["frames"]] == [3]
@@ -73,8 +77,9 @@ def _event(kind, **data):
     return {"uid": str(uuid.uuid4()), "kind": kind, "frame": 0, "data": data, "client_time": timezone.now().isoformat()}
 
 
-def test_decisions_are_answered_from_the_newest_event(scene):
+def test_decisions_are_answered_from_the_newest_event(scene, settings):
     _tracks(scene)
+    settings.SANE_PROPOSAL_MIN_SCORE = "0.15"  # every track of _tracks shown
     a = make_assignment(scene, end=3, tool_config="auto")
     c = worker_client(a)
     events = [_event("track_accept", track_key=1, track_id=0, frames=[0, 1, 2, 3]),
