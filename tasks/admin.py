@@ -350,4 +350,4 @@ class AnnotationEventAdmin(ReadOnlyAdmin):
 
 
 # registers the QA reports, consensus boxes and label export; the segmenter models and training runs
-from tasks import admin_learning, admin_qa  # noqa: E402,F401
+from tasks import admin_learning, admin_model_servers, admin_qa  # noqa: E402,F401

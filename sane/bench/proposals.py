@@ -14,6 +14,11 @@ shown) and ``object_recall_50`` (share of the scored reference objects, >= 20 po
 proposal of BEV IoU >= 0.5; ``object_recall_50_ceiling`` is the same with nothing hidden), plus
 ``ms_per_frame`` of the scorer; ``sweep`` gives the same figures at other thresholds. ``best_ap``
 names the scorer with the highest ``ap``.
+
+``--model-server URL``: the proposals are a model server's answers (docs/model-server.md, the
+platform's client and validation), judged the same way under the scorer name ``model-server``, its
+``ms_per_frame`` the round trip; ``python -m sane.serve`` answers the in-process proposals, so its
+figures equal ``--scorers ce``'s (the reference server's default scorer).
 """
 
 from __future__ import annotations
@@ -56,17 +61,25 @@ def evaluable(frame, boxes: np.ndarray, counts: np.ndarray, min_points: int) -> 
 
 
 def evaluate_proposals(scenes, scorers: dict, min_score: float = MIN_SHOWN_SCORE, match_iou: float = 0.3,
-                       min_points: int = SHOWN_MIN_POINTS, segmenter=None) -> dict:
+                       min_points: int = SHOWN_MIN_POINTS, segmenter=None, proposer=None) -> dict:
     """The benchmark's result for already built scorers {name: Segmenter or None (geometric)}.
 
     ``segmenter``: what proposes (``propose_frame``'s; None: the default geometric one), given
-    by a caller that reuses its segmentation elsewhere (held-back judging)."""
+    by a caller that reuses its segmentation elsewhere (held-back judging). ``proposer``: a
+    callable ``(frame) -> (FrameProposals, seconds)`` that proposes instead (a model server): its
+    scores are those of the scorers named with None."""
     per = {name: {"scores": [], "seconds": []} for name in scorers}
     truth_all, obj_ious, n_objects, ceiling = [], [], 0, 0
     for scene in scenes:
         for frame in scene.frames:
             points = frame.points
-            prop = propose_frame(points, segmenter)
+            if proposer is not None:
+                prop, took = proposer(frame)
+                for name, scorer in scorers.items():
+                    if scorer is None:
+                        per[name]["seconds"].append(took)
+            else:
+                prop = propose_frame(points, segmenter)
             lab = frame.labels
             ref_keep = [m for m, c in enumerate(lab.classes) if c != "DontCare"]
             ref = np.asarray(lab.boxes, dtype=np.float64).reshape(-1, 7)[ref_keep]
@@ -141,10 +154,45 @@ def add_arguments(parser) -> None:
                         help="BEV IoU with a labelled box that makes a proposal true (default 0.3)")
     parser.add_argument("--min-points", type=int, default=SHOWN_MIN_POINTS,
                         help=f"evaluate proposals with at least this many points (default {SHOWN_MIN_POINTS})")
+    parser.add_argument("--model-server", default=None, metavar="URL",
+                        help="judge a model server's answers instead (scorer name model-server; --scorers ignored)")
+    parser.add_argument("--model-server-token", default=None, help="its token (default: SANE_MODEL_SERVER_TOKEN)")
+
+
+def server_proposer(url: str, token: str = ""):
+    """``evaluate_proposals``'s proposer for a model server: each frame asked through the platform's
+    client (points inline, lossless), its answer validated by the contract."""
+    from sane.modelserver import encode_points
+    from sane.modelserver.client import ModelServerClient
+    from sane.proposals import FrameProposals
+
+    client = ModelServerClient(url, token=token, timeout=120.0, name="bench")
+    client.health()
+    version = client.setup("bench")["model_version"]
+
+    def propose(frame):
+        task = {"id": "bench", "data": {"points": encode_points(frame.points), "pose": None, "sensor": None}}
+        t0 = time.perf_counter()
+        (pred,) = client.predict([task], model_version=version)
+        took = time.perf_counter() - t0
+        empty = np.zeros(0, dtype=np.int8)
+        return FrameProposals(pred.boxes, pred.classes, pred.scores, pred.point_counts, empty, model_name=version), took
+
+    return propose, version
 
 
 def run(args) -> dict:
     scenes = load_dataset(args.data)
+    if getattr(args, "model_server", None):
+        import os
+
+        token = args.model_server_token or os.environ.get("SANE_MODEL_SERVER_TOKEN", "")
+        proposer, version = server_proposer(args.model_server, token)
+        out = evaluate_proposals(scenes, {"model-server": None}, args.min_score, args.match_iou, args.min_points,
+                                 proposer=proposer)
+        out["data"] = str(args.data)
+        out["model_server"] = {"url": args.model_server, "model_version": version}
+        return out
     models = {"ce": args.model_ce, "denoise": args.model_denoise}
     scorers = {}
     for name in [s.strip() for s in args.scorers.split(",") if s.strip()]:

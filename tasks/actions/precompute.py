@@ -24,7 +24,7 @@ from django.db.models import F
 from sane import proposals
 from sane.autolabel import Detections, refine_linked
 from sane.oneclick import build_context
-from tasks.actions import segmenters
+from tasks.actions import model_servers, segmenters
 from tasks.actions.annotation.contexts import precomputed_segmentation, store_frame_context
 from tasks.actions.frames import load_frame_points, save_file
 from tasks.actions.sensor import scene_sensor
@@ -55,7 +55,11 @@ def min_shown_score(project: Project | None = None) -> float:
 
 def model_version(project: Project | None = None) -> str:
     """Names the engine pieces that produce the project's proposals (no project: the geometric
-    default's); a new version recomputes everything."""
+    default's; an enabled model server: its own, ``model_servers.server_version``); a new version
+    recomputes everything."""
+    server = model_servers.enabled_server(project)
+    if server is not None:
+        return model_servers.server_version(server)
     return segmenters.project_version(project)
 
 
@@ -73,41 +77,55 @@ def _update_progress(scene_id: int, version: str) -> None:
     Scene.objects.filter(pk=scene_id).update(progress=0.9 * done / total, status=Scene.Status.RUNNING)
 
 
+def _frame_boxes(frame: Frame, version: str, points: np.ndarray):
+    """(segmentation class ids, one-click segmenter, boxes, classes, scores, point counts, model name) of
+    a frame under ``version``: the platform's proposals, or a model server's boxes (asked first, so a
+    failing server leaves nothing written)."""
+    project = frame.scene.project
+    sensor = scene_sensor(frame.scene)
+    if model_servers.is_server_version(version):
+        server = model_servers.server_for_version(project, version)
+        pred = model_servers.ask_frame(server, frame, points)
+        segs = segmenters.project_segmenters(project)  # one-click still fits on the project's segmentation
+        ctx = build_context(points, segs.oneclick, sensor=sensor)
+        return (ctx.segmentation.class_ids, ctx, pred.boxes, pred.classes, pred.scores, pred.point_counts,
+                server.name)
+    segs = segmenters.segmenters_for_version(project, version)
+    result = proposals.propose_frame(points, segmenter=segs.oneclick, scorer=segs.scorer, sensor=sensor)
+    ctx = build_context(points, segmentation=precomputed_segmentation(result.class_ids), sensor=sensor)
+    name = result.model_name + (f" scored by {result.scorer_name}" if result.scorer_name else "")
+    return result.class_ids, ctx, result.boxes, result.classes, result.scores, result.point_counts, name
+
+
 def precompute_frame(frame_id: int, version: str) -> dict:
     frame = Frame.objects.select_related("scene__project").get(pk=frame_id)
     if PrecomputeRun.objects.filter(frame=frame, step=FRAME_STEP, model_version=version).exists():
         return {"frame": frame_id, "skipped": True}
     started = time.perf_counter()
-    segs = segmenters.segmenters_for_version(frame.scene.project, version)
     points = load_frame_points(frame)
-    sensor = scene_sensor(frame.scene)  # the scanner as the scene's frames show it (None: read this frame)
-    result = proposals.propose_frame(points, segmenter=segs.oneclick, scorer=segs.scorer, sensor=sensor)
-    seg_blob = gzip.compress(result.class_ids.astype(np.int8).tobytes(), mtime=0)
+    class_ids, ctx, boxes, classes, scores, counts, name = _frame_boxes(frame, version, points)
+    seg_blob = gzip.compress(np.asarray(class_ids).astype(np.int8).tobytes(), mtime=0)
     seg_name = save_file(f"segmentation/scene-{frame.scene_id}/{frame.index:06d}.seg.gz", seg_blob)
     # the one-click context of the frame, built here once so no click request pays for it
     frame.segmentation_file.name = seg_name
-    store_frame_context(frame, build_context(points, segmentation=precomputed_segmentation(result.class_ids),
-                                             sensor=sensor))
+    store_frame_context(frame, ctx)
     try:
         with transaction.atomic():
             Proposal.objects.filter(frame=frame, kind=Proposal.Kind.AUTO, model_version=version).delete()
             Proposal.objects.bulk_create([
                 Proposal(frame=frame, kind=Proposal.Kind.AUTO, ordinal=i, class_name=cls, score=float(score),
-                         point_count=int(count), model_version=version,
-                         model_name=result.model_name
-                         + (f" scored by {result.scorer_name}" if result.scorer_name else ""),
+                         point_count=int(count), model_version=version, model_name=name[:100],
                          **Proposal.geometry_kwargs(box))
-                for i, (box, cls, score, count) in enumerate(
-                    zip(result.boxes, result.classes, result.scores, result.point_counts))
+                for i, (box, cls, score, count) in enumerate(zip(boxes, classes, scores, counts))
             ])
             Frame.objects.filter(pk=frame.pk).update(segmentation_file=seg_name)
             PrecomputeRun.objects.create(scene_id=frame.scene_id, frame=frame, step=FRAME_STEP, model_version=version,
                                          seconds=time.perf_counter() - started,
-                                         info={"proposals": len(result.boxes)})
+                                         info={"proposals": len(boxes), "source": name[:100]})
     except IntegrityError:  # another delivery of the same job finished first: nothing to add
         return {"frame": frame_id, "skipped": True}
     _update_progress(frame.scene_id, version)
-    return {"frame": frame_id, "proposals": len(result.boxes)}
+    return {"frame": frame_id, "proposals": len(boxes)}
 
 
 def precompute_tracks(scene_id: int, version: str) -> dict:

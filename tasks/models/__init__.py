@@ -7,6 +7,7 @@ Boxes everywhere use the engine's layout [x, y, z, l, w, h, yaw] in the frame's 
 from tasks.models.geometry import BoxGeometry
 from tasks.models.images import FrameImage
 from tasks.models.learning import SegmenterModel, TrainingRun
+from tasks.models.model_servers import ModelServer
 from tasks.models.qa import ConsensusBox, QAReport
 from tasks.models.scenes import (
     DontCareRegion,
@@ -33,6 +34,7 @@ __all__ = [
     "Experiment",
     "Frame",
     "FrameImage",
+    "ModelServer",
     "PrecomputeRun",
     "Project",
     "Proposal",

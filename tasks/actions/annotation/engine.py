@@ -286,4 +286,4 @@ def frame_proposals(assignment: Assignment, frame_index: int) -> list[dict]:
             .order_by("kind", "ordinal"))
     return [{"id": p.pk, "kind": p.kind, "class_name": p.class_name if p.class_name in ontology else None,
              "score": float(p.score), "point_count": p.point_count, "track_key": p.track_key,
-             "box": [float(v) for v in p.as_array()]} for p in rows]
+             "source": p.model_name, "box": [float(v) for v in p.as_array()]} for p in rows]
