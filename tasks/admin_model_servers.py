@@ -51,7 +51,7 @@ class ModelServerAdmin(admin.ModelAdmin):
     list_display = ("name", "project", "url", "enabled", "state", "server_model_version", "checked_at")
     list_filter = ("project", "enabled", "status")
     readonly_fields = ("status", "status_message", "checked_at", "server_model_version", "precompute_version")
-    actions = ["check"]
+    actions = ["check_servers"]
 
     @admin.display(description="status", ordering="status")
     def state(self, obj):
@@ -65,8 +65,9 @@ class ModelServerAdmin(admin.ModelAdmin):
         return server_version(obj) if obj.pk else "-"
 
     @admin.action(description="Check: /health, /setup and one test frame")
-    def check(self, request, queryset):
+    def check_servers(self, request, queryset):
         for server in queryset:
+            before = server_version(server)
             try:
                 found = check_server(server)
             except ModelServerError as exc:
@@ -74,3 +75,6 @@ class ModelServerAdmin(admin.ModelAdmin):
                                   messages.ERROR)
             else:
                 self.message_user(request, f"{server.name}: {found}", messages.SUCCESS)
+                if server_version(server) != before and server.enabled:
+                    self.message_user(request, f"{server.name}: a new model version: precompute the project's "
+                                               "scenes again to get its proposals", messages.WARNING)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import logging
-import socket
 import threading
 import time
 import urllib.error
@@ -103,10 +102,10 @@ class ModelServerClient:
             if exc.code >= 500 or exc.code == 429:
                 raise ModelServerError(ERROR, f"{req.full_url} answered HTTP {exc.code}{detail}") from None
             raise ModelServerError(REFUSED, f"{req.full_url} answered HTTP {exc.code}{detail}") from None
-        except (socket.timeout, TimeoutError):
+        except TimeoutError:
             raise ModelServerError(TIMEOUT, f"{req.full_url} did not answer within {self.timeout:g} s") from None
         except urllib.error.URLError as exc:
-            if isinstance(exc.reason, (socket.timeout, TimeoutError)):
+            if isinstance(exc.reason, TimeoutError):
                 raise ModelServerError(TIMEOUT, f"{req.full_url} did not answer within {self.timeout:g} s") from None
             raise ModelServerError(DOWN, f"cannot reach {req.full_url}: {exc.reason}") from None
         except (ConnectionError, OSError) as exc:

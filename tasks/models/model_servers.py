@@ -34,8 +34,10 @@ class ModelServer(models.Model):
     status = models.CharField(max_length=20, choices=Status.choices, default=Status.UNCHECKED)
     status_message = models.TextField(blank=True)
     checked_at = models.DateTimeField(null=True, blank=True)
-    server_model_version = models.CharField(max_length=60, blank=True,
-                                            help_text="what its /setup answered; a new one recomputes the proposals")
+    server_model_version = models.CharField(
+        max_length=60, blank=True,
+        help_text="what its /setup answered (the check stores it); a new one is a new precompute version: "
+                  "precompute the scenes again")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:

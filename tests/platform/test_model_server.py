@@ -140,19 +140,18 @@ def test_the_admin_registers_checks_and_keeps_the_token_hidden(media_dir, admin_
         server = ModelServer.objects.get()
         assert server.token == TOKEN and server.classes == ["Car"]
         change = f"/admin/tasks/modelserver/{server.pk}/change/"
+        check = {"action": "check_servers", "_selected_action": [server.pk]}
         assert TOKEN not in admin_client.get(change).content.decode()
         admin_client.post(change, {**form, "token": "", "score_threshold": "0.3"})  # empty keeps the token
         server.refresh_from_db()
         assert server.token == TOKEN and server.score_threshold == 0.3
         bad = admin_client.post(change, {**form, "classes": '["Tree"]'})
         assert b"not in the project&#x27;s ontology" in bad.content
-        done = admin_client.post("/admin/tasks/modelserver/", {"action": "check", "_selected_action": [server.pk]},
-                                 follow=True)
+        done = admin_client.post("/admin/tasks/modelserver/", check, follow=True)
         server.refresh_from_db()
         assert server.status == ModelServer.Status.UP and server.server_model_version == "bad-1"
-        assert "health UP, model bad-1" in done.content.decode()
-    done = admin_client.post("/admin/tasks/modelserver/", {"action": "check", "_selected_action": [server.pk]},
-                             follow=True)
+        assert "health UP, model bad-1" in done.content.decode() and "a new model version" in done.content.decode()
+    done = admin_client.post("/admin/tasks/modelserver/", check, follow=True)
     server.refresh_from_db()
     assert server.status == ModelServer.Status.DOWN and "cannot reach" in done.content.decode()
     assert TOKEN not in done.content.decode()
