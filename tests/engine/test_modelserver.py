@@ -128,3 +128,73 @@ def test_reference_server_answers_the_in_process_proposals():
     assert pred.classes == here.classes
     np.testing.assert_array_equal(pred.scores, here.scores)
     np.testing.assert_array_equal(pred.point_counts, here.point_counts)
+
+
+def test_reference_server_scores_with_a_promoted_segmenters_model_file():
+    """``--segmenter-model FILE``: a segmenter's model file (a promoted one's, here the shipped
+    denoise file) scores the proposals, as it does in the platform's precompute."""
+    from pathlib import Path
+
+    import sane
+    from sane.segmentation import get_segmenter
+
+    path = str(Path(sane.__file__).parent / "models" / "segmenter-denoise.pt")
+    frame = scene_with_objects([{"cls": "Car", "box": [10.0, 3.0, 4.2, 1.8, 1.5, 0.3]}]).frames[0]
+    detector = ReferenceDetector(segmenter_model=path, segmenter_loss="denoise")
+    client = Client(ModelServerApp(detector))
+    assert "denoise" in _post(client, "/setup", {}).json["model_version"]
+    (pred,) = parse_predict_response(_post(client, "/predict", {"tasks": [_task(frame.points)]}).json, ["frame-1"])
+    here = propose_frame(frame.points, scorer=get_segmenter("denoise", model=path))
+    assert len(here.boxes) and pred.classes == here.classes
+    np.testing.assert_array_equal(pred.scores, here.scores)
+
+
+def test_the_client_retries_what_may_pass_and_limits_concurrent_calls():
+    """A 503 then a good answer: one retry passes; a 400 is not retried. With max_concurrent 2,
+    six threads asking at once never have more than two calls in the server."""
+    import threading
+    import time
+
+    from werkzeug.serving import make_server
+    from werkzeug.wrappers import Request, Response
+
+    from sane.modelserver.client import ModelServerClient, ModelServerError
+
+    state = {"inside": 0, "most": 0, "calls": 0, "fail": [503], "lock": threading.Lock()}
+
+    def app(environ, start_response):
+        Request(environ).get_data()
+        with state["lock"]:
+            state["calls"] += 1
+            state["inside"] += 1
+            state["most"] = max(state["most"], state["inside"])
+            fail = state["fail"].pop(0) if state["fail"] else None
+        time.sleep(0.05)  # a call that lasts, so calls would overlap without the limit
+        with state["lock"]:
+            state["inside"] -= 1
+        if fail:
+            return Response("no", status=fail)(environ, start_response)
+        return Response(json.dumps(_answer()), mimetype="application/json")(environ, start_response)
+
+    server = make_server("127.0.0.1", 0, app, threaded=True)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        client = ModelServerClient(f"http://127.0.0.1:{server.server_port}", timeout=10, retries=1, backoff=0.01,
+                                   max_concurrent=2)
+        task = _task(np.zeros((3, 4), dtype=np.float32))
+        assert client.predict([task])[0].classes == ["Car"] and state["calls"] == 2  # the 503, then the answer
+        state["fail"], state["calls"] = [400], 0
+        with pytest.raises(ModelServerError) as err:
+            client.predict([task])
+        assert err.value.status == "refused" and state["calls"] == 1
+        state["most"] = 0
+        threads = [threading.Thread(target=client.predict, args=([task],)) for _ in range(6)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert 1 <= state["most"] <= 2
+    finally:
+        server.shutdown()
+        thread.join(5)
