@@ -69,11 +69,18 @@ def _json(obj, status: int = 200) -> Response:
     return Response(json.dumps(obj, allow_nan=False), status=status, mimetype="application/json")
 
 
+class FetchError(Exception):
+    """The points' URL could not be read (answered 502: the platform retries)."""
+
+
 def _fetch(url: str) -> bytes:
     if not url.startswith(("http://", "https://")):
         raise ContractError(f"points url must be http(s), not {url[:20]!r}")
-    with urllib.request.urlopen(url, timeout=FETCH_TIMEOUT) as resp:  # noqa: S310 - checked above
-        return resp.read(MAX_REQUEST_BYTES + 1)
+    try:
+        with urllib.request.urlopen(url, timeout=FETCH_TIMEOUT) as resp:  # noqa: S310 - checked above
+            return resp.read(MAX_REQUEST_BYTES + 1)
+    except OSError as exc:  # URLError, HTTPError, time-outs
+        raise FetchError(f"cannot fetch the points: {exc}") from None
 
 
 class ModelServerApp:
@@ -125,6 +132,8 @@ class ModelServerApp:
             return _json(self.predict(body))
         except (ContractError, InputError) as exc:
             return _json({"error": str(exc)}, 400)
+        except FetchError as exc:
+            return _json({"error": str(exc)}, 502)
 
     def predict(self, body: dict) -> dict:
         tasks = body.get("tasks")

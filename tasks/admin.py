@@ -14,6 +14,7 @@ from sane.synthetic import SyntheticConfig, make_scene
 from tasks.actions.annotation import scene_frame_note
 from tasks.actions.experiments import apply_to_tasks
 from tasks.actions.importing import LABEL_MODES, import_scenes, load_for_import
+from tasks.actions.model_servers import enabled_server
 from tasks.actions.segmenters import active_model
 from tasks.actions.sensor import measure_scene
 from tasks.actions.tasks import create_tasks_for_scene
@@ -81,7 +82,11 @@ class ProjectAdmin(admin.ModelAdmin):
 
     @admin.display(description="segmenter")
     def segmenter(self, obj):
-        """What precompute and one-click use for the project (docs/learning.md)."""
+        """What precompute and one-click use for the project (docs/learning.md); an enabled model
+        server gives the proposals (docs/model-server.md)."""
+        server = enabled_server(obj)
+        if server is not None:
+            return f"proposals from model server {server.name} ({server.get_status_display()})"
         model = active_model(obj)
         if model is None:
             return "geometric"

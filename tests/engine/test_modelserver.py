@@ -198,3 +198,39 @@ def test_the_client_retries_what_may_pass_and_limits_concurrent_calls():
     finally:
         server.shutdown()
         thread.join(5)
+
+
+def test_reference_server_fetches_points_given_as_a_url():
+    """A task's points as a URL (a signed storage URL): the server fetches and decodes them."""
+    import base64
+    import threading
+
+    from werkzeug.serving import make_server
+    from werkzeug.wrappers import Response
+
+    pts = np.random.default_rng(1).normal(0, 10, (500, 4)).astype(np.float32)
+    blob = base64.b64decode(encode_points(pts)["data"])
+    files = make_server("127.0.0.1", 0, lambda env, start: Response(blob)(env, start), threaded=True)
+    thread = threading.Thread(target=files.serve_forever, daemon=True)
+    thread.start()
+    seen = {}
+
+    class Recorder(_Stub):
+        def detect(self, points, pose=None, sensor=None):
+            seen["points"] = points
+            return super().detect(points, pose, sensor)
+
+    try:
+        task = {"id": "frame-1", "data": {"points": {"format": "float32",
+                                                     "url": f"http://127.0.0.1:{files.server_port}/p.bin"}}}
+        answer = _post(Client(ModelServerApp(Recorder())), "/predict", {"tasks": [task]})
+        assert answer.status_code == 200, answer.json
+        np.testing.assert_array_equal(seen["points"], pts)
+        bad = {"id": "frame-1", "data": {"points": {"format": "float32", "url": "file:///etc/passwd"}}}
+        assert _post(Client(ModelServerApp(Recorder())), "/predict", {"tasks": [bad]}).status_code == 400
+        gone = {"id": "frame-1", "data": {"points": {"format": "float32", "url": "http://127.0.0.1:1/p.bin"}}}
+        answer = _post(Client(ModelServerApp(Recorder())), "/predict", {"tasks": [gone]})
+        assert answer.status_code == 502 and "cannot fetch" in answer.json["error"]
+    finally:
+        files.shutdown()
+        thread.join(5)

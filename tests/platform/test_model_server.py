@@ -142,6 +142,7 @@ def test_the_admin_registers_checks_and_keeps_the_token_hidden(media_dir, admin_
         change = f"/admin/tasks/modelserver/{server.pk}/change/"
         check = {"action": "check_servers", "_selected_action": [server.pk]}
         assert TOKEN not in admin_client.get(change).content.decode()
+        assert "proposals from model server mine" in admin_client.get("/admin/tasks/project/").content.decode()
         admin_client.post(change, {**form, "token": "", "score_threshold": "0.3"})  # empty keeps the token
         server.refresh_from_db()
         assert server.token == TOKEN and server.score_threshold == 0.3

@@ -76,6 +76,8 @@ class ProposalSerializer(serializers.Serializer):
     score = serializers.FloatField()
     point_count = serializers.IntegerField()
     track_key = serializers.IntegerField(allow_null=True)
+    source = serializers.CharField(help_text="what made it: the platform's proposer, the tracker, an import, or the "
+                                             "name of the project's model server (docs/model-server.md)")
     box = seven()
 
 
