@@ -42,10 +42,13 @@ class ModelServerError(SaneError):
     """A call that failed: ``status`` is one of down, timeout, error (5xx), refused (a 4xx or an
     answer that breaks the contract); ``reason`` says why."""
 
-    def __init__(self, status: str, reason: str):
+    def __init__(self, status: str, reason: str = ""):
         self.status = status
         self.reason = reason
-        super().__init__(f"{status}: {reason}")
+        super().__init__(status, reason)  # both in args: Celery rebuilds the error from them
+
+    def __str__(self) -> str:
+        return f"{self.status}: {self.reason}"
 
 
 def _semaphore(url: str, limit: int) -> threading.BoundedSemaphore:

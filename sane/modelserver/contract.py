@@ -149,8 +149,8 @@ def parse_region(region, where: str, classes: set | None) -> tuple[np.ndarray, s
         raise ContractError(f"{where} has no 'value' object")
     box = value.get("box")
     if not isinstance(box, list) or len(box) != 7:
-        raise ContractError(f"{where} box must be a list of 7 numbers [x, y, z, l, w, h, yaw], "
-                            f"got {box if not isinstance(box, list) else f'{len(box)} items'!r}")
+        got = f"{len(box)} items" if isinstance(box, list) else repr(box)[:40]
+        raise ContractError(f"{where} box must be a list of 7 numbers [x, y, z, l, w, h, yaw], got {got}")
     b = np.array([_number(v, f"{where} box[{i}]") for i, v in enumerate(box)], dtype=np.float64)
     if np.any(np.abs(b[:2]) > MAX_RANGE) or abs(b[2]) > MAX_HEIGHT:
         raise ContractError(f"{where} centre {b[:3].round(2).tolist()} lies beyond any LiDAR's range")

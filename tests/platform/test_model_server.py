@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import time
 
 import numpy as np
 import pytest
@@ -156,3 +157,36 @@ def test_the_admin_registers_checks_and_keeps_the_token_hidden(media_dir, admin_
     server.refresh_from_db()
     assert server.status == ModelServer.Status.DOWN and "cannot reach" in done.content.decode()
     assert TOKEN not in done.content.decode()
+
+
+@pytest.mark.celery_worker
+@pytest.mark.django_db(transaction=True)
+def test_a_real_worker_shows_a_down_server_on_the_scene(media_dir, celery_worker_factory, client_app):
+    """Through the broker and a real Celery worker: the frame jobs fail, the chord's error callback
+    marks the scene failed with the server's reason, the server's row says down, nothing is stored."""
+    from celery import chord
+
+    from tests.platform.fixtures import worker_database_url
+
+    call_command("import_scenes", "--project", "p", "--synthetic", "1", "--synthetic-frames", "2", verbosity=0)
+    scene = Scene.objects.get()
+    server = ModelServer.objects.create(project=scene.project, name="gone", url=f"http://127.0.0.1:{_free_port()}",
+                                        timeout_seconds=1, retries=1, server_model_version="v1")
+    files = sorted(map(str, stored_files(media_dir)))
+    celery_worker_factory(env={"DATABASE_URL": worker_database_url(), "MEDIA_ROOT": str(media_dir)})
+    version = precompute.model_version(scene.project)
+    header = [client_app.signature("tasks.precompute_frame", args=(fid, version)).set(immutable=True)
+              for fid in scene.frames.values_list("pk", flat=True)]
+    body = client_app.signature("tasks.precompute_tracks", args=(scene.pk, version))
+    chord(header, app=client_app)(body.on_error(client_app.signature("tasks.precompute_failed",
+                                                                     kwargs={"scene_id": scene.pk})))
+    deadline = time.monotonic() + 120
+    while Scene.objects.get(pk=scene.pk).status != Scene.Status.FAILED and time.monotonic() < deadline:
+        time.sleep(0.3)
+    scene.refresh_from_db()
+    server.refresh_from_db()
+    assert scene.status == Scene.Status.FAILED and "model server 'gone'" in scene.status_message
+    assert "cannot reach" in scene.status_message and "2 tries" in scene.status_message
+    assert server.status == ModelServer.Status.DOWN and "cannot reach" in server.status_message
+    assert not Proposal.objects.exists() and not PrecomputeRun.objects.exists()
+    assert sorted(map(str, stored_files(media_dir))) == files
