@@ -234,3 +234,36 @@ def test_reference_server_fetches_points_given_as_a_url():
     finally:
         files.shutdown()
         thread.join(5)
+
+
+def test_the_proposals_bench_judges_a_server_as_it_judges_the_in_process_proposals():
+    """``python -m sane.bench proposals --model-server URL`` on the reference server (no learned
+    scorer): every figure equals the in-process run's, but the time."""
+    import threading
+
+    from werkzeug.serving import make_server
+
+    from sane.bench.proposals import evaluate_proposals, server_proposer
+
+    def scenes():
+        return [scene_with_objects([{"cls": "Car", "box": [10.0, 3.0, 4.2, 1.8, 1.5, 0.3]},
+                                    {"cls": "Car", "box": [14.0, -4.0, 4.5, 1.8, 1.5, -0.2]},
+                                    {"cls": "Wall", "box": [16.0, -6.0, 3.5, 0.3, 1.6, 0.0]}])]
+
+    server = make_server("127.0.0.1", 0, ModelServerApp(ReferenceDetector(scorer="none")), threaded=True)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        proposer, version = server_proposer(f"http://127.0.0.1:{server.server_port}")
+        remote = evaluate_proposals(scenes(), {"model-server": None}, min_points=20, proposer=proposer)
+    finally:
+        server.shutdown()
+        thread.join(5)
+    here = evaluate_proposals(scenes(), {"none": None}, min_points=20)
+    assert "proposals-" in version and remote["proposals_evaluated"] == here["proposals_evaluated"] > 0
+    for out in (remote, here):
+        for scorer in out["scorers"].values():
+            scorer.pop("ms_per_frame")
+    assert remote["scorers"]["model-server"] == here["scorers"]["none"]
+    assert {k: v for k, v in remote.items() if k not in ("scorers", "best_ap")} == \
+        {k: v for k, v in here.items() if k not in ("scorers", "best_ap")}
