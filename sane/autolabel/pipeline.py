@@ -9,6 +9,7 @@ import numpy as np
 
 from sane.autolabel.detect import Detections, detect_frame
 from sane.autolabel.refine import observed_extents, refine_track
+from sane.boxes import to_box_frame
 from sane.errors import InputError
 from sane.proposals import link_tracks
 from sane.tracking.egoframe import WORLD, motion_frame
@@ -50,8 +51,9 @@ class AutoLabels:
 
 def refine_linked(detections, linked, frames_points=None, poses=None, times=None) -> list[AutoTrack]:
     """Each track of ``linked`` (``sane.proposals.link_tracks`` over ``detections``) refined from all
-    its frames (``refine_track``). ``frames_points``: the frames' points, read for each detection's
-    own returns where the detections keep their members (None: sizes from the boxes alone)."""
+    its frames (``refine_track``), but for those around the sensor (``around_the_sensor``).
+    ``frames_points``: the frames' points, read for each detection's own returns where the detections
+    keep their members (None: sizes from the boxes alone)."""
     n = len(detections)
     pose_list = [None] * n if poses is None else list(poses)
     t = np.arange(n) * 0.1 if times is None else np.asarray(times, dtype=np.float64).reshape(-1)
@@ -77,8 +79,18 @@ def refine_linked(detections, linked, frames_points=None, poses=None, times=None
         extents = np.array([observed_extents(r[6], r[1]) if r[6] is not None else np.full(2, np.nan) for r in items])
         ref = refine_track(boxes, [r[3] for r in items], [r[2] for r in items], det, counts,
                            [pose_list[k] for k in ks], t[ks], extents)
-        tracks.append(AutoTrack(key, ks, ref.boxes, ref.class_name, ref.confidence, ref.moving, det))
+        track = AutoTrack(key, ks, ref.boxes, ref.class_name, ref.confidence, ref.moving, det)
+        if not around_the_sensor(track):  # the scanner's own vehicle
+            tracks.append(track)
     return tracks
+
+
+def around_the_sensor(track: AutoTrack) -> bool:
+    """A track whose box holds the sensor itself (in bird's-eye view) on most of its frames: the
+    returns of the vehicle carrying the scanner, never another object."""
+    local = np.array([to_box_frame(np.zeros((1, 3)), b)[0, :2] for b in track.boxes])
+    inside = np.all(np.abs(local) <= track.boxes[:, 3:5] / 2.0, axis=1)
+    return bool(inside.mean() > 0.5)
 
 
 def autolabel_scene(frames_points, poses=None, times=None, *, scorer=None, sensor=None,

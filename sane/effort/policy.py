@@ -11,7 +11,8 @@ Per object (``annotate_object``):
    else a visual search over the frame's objects (``search``; ``sane.effort.costs``).
 2. With ``auto``, a box an accepted whole track put on the frame is kept as it is (``track_fn``:
    no action, selected only for an edit), and an object without a box on the previous frame takes
-   the undecided track on it (``track_offer``, one action for all the track's frames). Otherwise
+   the undecided track on it (``track_offer`` at BEV IoU >= ``TRACK_ACCEPT_IOU``, one action for all
+   the track's frames). Otherwise
    they take the first assist their configuration offers (``choose_assist``), in this order:
    - ``carry``: the object had a box on the previous frame, so the frame change already brought
      it here (every configuration carries: ``copy`` in baseline and oneclick, the motion model in
@@ -54,6 +55,9 @@ __all__ = [
 
 ASSISTS = ("carry", "track", "proposal", "oneclick", "draw")  # and "image_click" where a driver offers it
 PROPOSAL_ACCEPT_IOU = 0.5
+# A whole track is taken where it is on the object, the QA's same-object rule (sane.qa.QAParams.match_iou):
+# one accept gives every frame's box, so a box to fix on this frame is still worth taking.
+TRACK_ACCEPT_IOU = 0.3
 
 
 def best_proposal(seen, proposals) -> tuple[int | None, float]:
@@ -122,7 +126,7 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     is not timed. track_fn(): the box an accepted whole track (the ``auto`` tool) already put here
     (box, or (box, class)); it is kept as it is, selected only when it needs an edit. track_offer:
     (box, class, BEV IoU with what is seen) of the undecided track on the object, accepted on all
-    its frames with one action where the IoU reaches ``PROPOSAL_ACCEPT_IOU``.
+    its frames with one action where the IoU reaches ``TRACK_ACCEPT_IOU``.
     """
     prof = get_profile(profile)
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -141,7 +145,7 @@ def annotate_object(features, seen, *, cls: str | None = None, previous_box=None
     can_image = image_click_fn is not None
     present = _as_result(track_fn()) if track_fn is not None else (None, None)
     offered = ("tracks" in set(features) and not has_previous and track_offer is not None
-               and track_offer[0] is not None and track_offer[2] >= PROPOSAL_ACCEPT_IOU)
+               and track_offer[0] is not None and track_offer[2] >= TRACK_ACCEPT_IOU)
     shown = (has_previous or present[0] is not None or offered
              or ("proposals" in set(features) and p_index is not None and p_iou >= PROPOSAL_ACCEPT_IOU))
     looking = 0.0 if search is None else search_seconds(search[0], search[1], shown, prof)

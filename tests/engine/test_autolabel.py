@@ -184,3 +184,13 @@ def test_a_rigid_object_is_as_long_as_most_of_its_frames_show_it():
     pts = np.array([[-1.9, 6.0, -0.8], [2.0, 6.3, -0.5], [0.5, 5.9, 0.2]])
     assert np.allclose(refine_mod.observed_extents(pts, boxes[0]), [3.9, 0.4])
     assert np.isnan(refine_mod.observed_extents(pts[:1], boxes[0])).all()
+
+
+def test_a_track_around_the_sensor_is_the_scanner_s_own_vehicle():
+    from sane.autolabel.pipeline import AutoTrack, around_the_sensor
+
+    own = AutoTrack(1, np.arange(3), np.array([[0.4, 0.1, -1.0, 4.5, 1.9, 1.5, 0.0]] * 3), "Car", 0.9, False,
+                    np.ones(3, dtype=bool))
+    beside = AutoTrack(2, np.arange(3), np.array([[0.4, 2.6, -1.0, 4.5, 1.9, 1.5, 0.0]] * 3), "Car", 0.9, False,
+                       np.ones(3, dtype=bool))
+    assert around_the_sensor(own) and not around_the_sensor(beside)

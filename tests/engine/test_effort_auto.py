@@ -89,3 +89,4 @@ def test_a_right_box_of_an_accepted_track_costs_no_action_and_a_wrong_one_is_sel
     wrong = annotate_object(AUTO, CAR, cls="Car", track_fn=lambda: (off, None))
     assert wrong.steps[0].op == "select" and wrong.actions > 1
     assert bev_iou(wrong.box, CAR) >= 0.7 and wrong.reached
+
