@@ -75,7 +75,8 @@ export class Proposals {
     this.highlighted = p.id;
     app.select(null); // refreshes: the hint line and the views show the highlight
     app.viewer.reveal(p.box);
-    toast(`Proposal ${k + 1} of ${list.length}${p.class_name ? ` (${p.class_name})` : ""}: Enter accepts it, J goes to the next.`);
+    const what = [p.class_name, p.source ? `from ${p.source}` : ""].filter(Boolean).join(", "); // source: the model that proposed it
+    toast(`Proposal ${k + 1} of ${list.length}${what ? ` (${what})` : ""}: Enter accepts it, J goes to the next.`);
   }
 
   render() {
