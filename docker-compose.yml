@@ -54,6 +54,15 @@ x-environment: &env
   MTURK_RETRY_BACKOFF_S: ${MTURK_RETRY_BACKOFF_S:-1.0}
   MTURK_WORKER_ORIGINS: ${MTURK_WORKER_ORIGINS:-https://www.mturk.com,https://worker.mturk.com,https://workersandbox.mturk.com}
   MTURK_SUBMIT_ORIGINS: ${MTURK_SUBMIT_ORIGINS:-https://www.mturk.com,https://workersandbox.mturk.com}
+  # Prolific (workers/backends/prolific.py): set the token to publish there; the hook secret to receive its webhooks
+  PROLIFIC_TOKEN: ${PROLIFIC_TOKEN:-}
+  PROLIFIC_API_URL: ${PROLIFIC_API_URL:-https://api.prolific.com/api/v1}
+  PROLIFIC_COMPLETION_URL: ${PROLIFIC_COMPLETION_URL:-https://app.prolific.com/submissions/complete?cc={code}}
+  PROLIFIC_WEBHOOK_SECRET: ${PROLIFIC_WEBHOOK_SECRET:-}
+  PROLIFIC_ALLOW_HTTP: ${PROLIFIC_ALLOW_HTTP:-false}
+  PROLIFIC_TIMEOUT_S: ${PROLIFIC_TIMEOUT_S:-20}
+  PROLIFIC_RETRIES: ${PROLIFIC_RETRIES:-2}
+  PROLIFIC_MAX_RETRY_WAIT_S: ${PROLIFIC_MAX_RETRY_WAIT_S:-10}
   CROWD_LINK_MAX_AGE_S: ${CROWD_LINK_MAX_AGE_S:-2592000}
   CROWD_BUILTIN_FEE_RATE: ${CROWD_BUILTIN_FEE_RATE:-0.0}
   LOG_LEVEL: ${LOG_LEVEL:-INFO}
